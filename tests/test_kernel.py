@@ -3,7 +3,10 @@ every topology, with and without delays and compensators, for both algorithms, a
 run diverges; its CSV formatter reads back exactly."""
 from __future__ import annotations
 
+import importlib.util
 import struct
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -91,18 +94,21 @@ def test_each_fmu_file_is_extracted_once_per_run():
 
 
 def test_csv_formatter_reads_back_exactly():
-    """Random bit patterns (every exponent, also subnormals, NaN, inf) and the edges of the
-    fast path (1e-50, 1e50) and of the digit count (powers of ten, 9.999...)."""
+    """Random bit patterns (every exponent, also subnormals, NaN, inf), signal-like values, a
+    time column, and the edges of the decimal exponent and of the digit count: every power of
+    ten that is a double and its neighbours, the ends of the range, and the notation's
+    switches (1e-4, 1e17)."""
     rng = np.random.default_rng(1)
     bits = rng.integers(0, 2**64, size=60000, dtype=np.uint64)
     uniform = bits.view(np.float64)
     scaled = rng.standard_normal(60000) * 10.0 ** rng.uniform(-52, 52, 60000)
-    edges = np.array([0.0, -0.0, 1.0, -1.0, 0.1, 1e-5, 9.99999e-6, 1e16, 1e17, 123456789.0,
-                      1e-50, 1e50, np.nextafter(1e-50, 0), np.nextafter(1e50, np.inf),
-                      9.999999999999999e22, 5e-324, 1.7976931348623157e308, np.inf, -np.inf,
-                      np.nan, 2.0 ** -1074, 0.30000000000000004] + [10.0 ** k for k in
-                                                                     range(-30, 31)])
-    values = np.concatenate([uniform, scaled, edges])
+    powers = np.array([float(f"1e{k}") for k in range(-323, 309)])
+    edges = np.array([0.0, -0.0, 1.0, -1.0, 0.1, 1e-4, 9.99999e-5, 1e-5, 1e16, 1e17,
+                      123456789.0, 9.999999999999999e22, 5e-324, 1.7976931348623157e308,
+                      np.inf, -np.inf, np.nan, 2.0 ** -1074, 2.0 ** -1022, 0.30000000000000004])
+    values = np.concatenate([uniform, scaled, np.arange(20000) * 1e-4, powers,
+                             np.nextafter(powers, 0), np.nextafter(powers, np.inf), -powers,
+                             edges])
     rows = values.reshape(-1, 1)
     text = format_csv(np.zeros(len(values)), rows).decode()
     back = np.array([float(line.split(",")[1]) for line in text.splitlines()])
@@ -110,3 +116,30 @@ def test_csv_formatter_reads_back_exactly():
     bad = values[~same]
     assert not len(bad), [struct.pack("<d", v).hex() for v in bad[:5]]
     assert max(len(s) for line in text.splitlines() for s in line.split(",")) <= 24
+
+
+def test_csv_formatter_table_is_what_its_generator_prints():
+    """hk_pow10.h (the formatter's powers of ten, from exact rationals) is generated; it must
+    not drift from gen_pow10.py, and its entries are the nearest 64-bit significands."""
+    gen = ROOT / "master" / "kernel" / "gen_pow10.py"
+    out = subprocess.run([sys.executable, str(gen)], capture_output=True, text=True,
+                         check=True).stdout
+    assert out == (gen.parent / "hk_pow10.h").read_text()
+    from fractions import Fraction
+    spec = importlib.util.spec_from_file_location("gen_pow10", gen)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    for s in (-292, -1, 0, 1, 22, 23, 340):
+        m, e = mod.significand(s)
+        exact = Fraction(10) ** s
+        assert 2**63 <= m < 2**64
+        assert abs(Fraction(m) * Fraction(2) ** e - exact) <= Fraction(2) ** e / 2
+
+
+def test_csv_digit_splits_are_exact_in_their_ranges():
+    """The formatter turns 8 digits into bytes by multiply-shifts (hk_format.c, digits8):
+    a / 100 = a 10486 >> 20 for every a < 10^4, w / 10 = w 103 >> 10 for every w < 100."""
+    a = np.arange(10000, dtype=np.int64)
+    w = np.arange(100, dtype=np.int64)
+    assert np.array_equal((a * 10486) >> 20, a // 100)
+    assert np.array_equal((w * 103) >> 10, w // 10)

@@ -21,7 +21,7 @@ endif()
 # reference does (bit-identical results are tested).
 set(flags -Wall -Wextra -Wpedantic -Werror -ffp-contract=off)
 
-add_library(hybridsim_kernel SHARED hk_kernel.c hk_format.c hk_kernel.h)
+add_library(hybridsim_kernel SHARED hk_kernel.c hk_format.c hk_kernel.h hk_pow10.h)
 target_include_directories(hybridsim_kernel PRIVATE ${FMI_HEADERS_DIR})
 target_compile_options(hybridsim_kernel PRIVATE ${flags})
 target_link_libraries(hybridsim_kernel PRIVATE m)

@@ -1,126 +1,139 @@
 /* CSV rows for the result writer: 17 significant digits per value, which is enough for any
- * double to read back exactly, at a tenth of the cost of printf("%.17g").
+ * double to read back exactly, in integer arithmetic (about a thirtieth of the cost of
+ * printf("%.17g")).
  *
- * Why the fast path is exact: for |v| in [1e-50, 1e50] the digits N = v 10^s (s = 16 - k,
- * 10^k <= |v| < 10^(k+1)) are computed in x87 extended precision (64-bit significand) with at
- * most three roundings of relative size 2^-64 each, then rounded to an integer (half up, adding
- * 0.5 in extended precision costs at most 2^-7 more), so N is within
- * 0.5 + 2^-7 + 1e17 * 3 * 2^-64 = 0.525 units of the exact product. The decimal D = N 10^-s is
- * then within 0.525 10^(k-16) <= 5.25e-17 |v| of v, which is less than half a unit in the last
- * place of v (more than 2^-54 |v| = 5.55e-17 |v|), so a correctly rounded reader returns v. Other values, and
- * platforms without extended precision, use snprintf("%.17g"). The test suite checks the
- * round trip on random bit patterns. */
+ * Why it is exact: v = m 2^e (m < 2^53). With 10^k <= v < 10^(k+1) and s = 16 - k, the table
+ * (hk_pow10.h) holds 10^s = P 2^b (1 + eta), 2^63 <= P < 2^64, |eta| <= 2^-64. The product
+ * m P is exact in 128 bits, so N = round(m P 2^(e+b)) is within 0.5 + 1e17 2^-64 = 0.5055 of
+ * v 10^s, and D = N 10^-s within 0.5055 10^(k-16) <= 5.06e-17 v of v: less than half a unit
+ * in the last place of v (more than 2^-54 v = 5.55e-17 v; for subnormals the unit is larger
+ * still), so a correctly rounded reader returns v. The digits need not be those of
+ * printf("%.17g") (they may differ in the last digit where v 10^s is within 0.006 of a
+ * half); the test suite checks the round trip on random bit patterns. */
 #include "hk_kernel.h"
 
-#include <float.h>
-#include <math.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <string.h>
 
-#if LDBL_MANT_DIG >= 64
-#define HK_FAST_DIGITS 1
-static const long double POW10[28] = {
-    1e0L,  1e1L,  1e2L,  1e3L,  1e4L,  1e5L,  1e6L,  1e7L,  1e8L,  1e9L,
-    1e10L, 1e11L, 1e12L, 1e13L, 1e14L, 1e15L, 1e16L, 1e17L, 1e18L, 1e19L,
-    1e20L, 1e21L, 1e22L, 1e23L, 1e24L, 1e25L, 1e26L, 1e27L};  /* exact: 5^27 < 2^64 */
+#include "hk_pow10.h"
 
-/* a 10^s with at most three roundings, for |s| <= 66 */
-static long double scale(long double a, int s) {
-    while (s > 27) {
-        a *= POW10[27];
-        s -= 27;
-    }
-    while (s < -27) {
-        a /= POW10[27];
-        s += 27;
-    }
-    return s >= 0 ? a * POW10[s] : a / POW10[-s];
-}
+static const char PAIRS[201] =
+    "00010203040506070809101112131415161718192021222324252627282930313233343536373839"
+    "40414243444546474849505152535455565758596061626364656667686970717273747576777879"
+    "8081828384858687888990919293949596979899";
 
-/* rounded half up (within 0.5 + 2^-7: x < 2^57 has 6 fraction bits in extended precision);
- * nearbyintl would cost half of the whole formatting */
-static unsigned long long digits17(double a, int k) {
-    return (unsigned long long)(long long)(scale((long double)a, 16 - k) + 0.5L);
-}
-#else
-#define HK_FAST_DIGITS 0
+#ifndef __SIZEOF_INT128__
+#error "hk_format.c needs unsigned __int128 (gcc or clang on a 64-bit target)"
 #endif
+#if __BYTE_ORDER__ != __ORDER_LITTLE_ENDIAN__
+#error "hk_format.c stores digits in little-endian byte order"
+#endif
+__extension__ typedef unsigned __int128 u128;
+#define ASCII_ZEROS 0x3030303030303030ULL
 
+#define E8 100000000u
+#define E16 10000000000000000ULL
+#define E17 100000000000000000ULL
+
+/* round(m 10^s 2^e) for m < 2^53 */
+static uint64_t scaled(uint64_t m, int e, int s) {
+    u128 x = (u128)m * HK_POW10[s - HK_POW10_MIN].m;
+    int shift = -(e + HK_POW10[s - HK_POW10_MIN].e);   /* 10 .. 75 for every double */
+    return ((uint64_t)(x >> (shift - 1)) + 1) >> 1;
+}
+
+/* x < 10^8 as 8 digit values, one a byte, the first in the lowest byte: two halves of 4
+ * digits in the 32-bit lanes, then pairs in 16-bit, then digits in 8-bit lanes, each split by
+ * a multiply-shift that is exact in its range (a / 100 = a 10486 >> 20 for a < 10^4,
+ * w / 10 = w 103 >> 10 for w < 100; tested) */
+static uint64_t digits8(uint32_t x) {
+    uint64_t z = (uint64_t)(x / 10000u) | (uint64_t)(x % 10000u) << 32;
+    uint64_t h = (z * 10486u >> 20) & 0x0000007f0000007fULL;
+    uint64_t w = h | (z - h * 100u) << 16;
+    uint64_t t = (w * 103u >> 10) & 0x000f000f000f000fULL;
+    return t | (w - t * 10u) << 8;
+}
+
+/* Writes v at p, returns the end. Copies are of fixed size (no library calls), so it may
+ * write up to HK_CSV_MAX_CHARS bytes beyond p although the text is at most 24 long. */
 static char *write_double(double v, char *p) {
-#if HK_FAST_DIGITS
-    double a = fabs(v);
-    if (a == 0.0) {   /* common in results (signals at rest), and slow in snprintf */
-        if (signbit(v)) *p++ = '-';
+    uint64_t bits, m, n, hi, lo;
+    int e, k, l, nd;
+    char d[40];   /* 17 digits, then room for the fixed-size copies */
+    memcpy(&bits, &v, sizeof bits);
+    e = (int)(bits >> 52 & 0x7ff);
+    m = bits & 0xfffffffffffffULL;
+    if (e == 0x7ff) return p + snprintf(p, HK_CSV_MAX_CHARS, "%.17g", v);   /* inf, nan */
+    if (bits >> 63) *p++ = '-';
+    if (e == 0 && m == 0) {   /* common in results (signals at rest) */
         *p++ = '0';
         return p;
     }
-    if (a >= 1e-50 && a <= 1e50) {
-        char d[17];
-        int e2, k, nd, i;
-        unsigned long long n;
-        frexp(a, &e2);
-        k = (int)floor((e2 - 1) * 0.30102999566398120);  /* floor(log10 a), or one less */
-        n = digits17(a, k);
-        if (n >= 100000000000000000ULL) {
-            k++;
-            n = digits17(a, k);
-        } else if (n < 10000000000000000ULL) {
-            k--;
-            n = digits17(a, k);
+    if (e) {
+        m |= 1ULL << 52;
+        e -= 1075;
+        l = 52;
+    } else {   /* subnormal */
+        e = -1074;
+        for (l = 51; !(m >> l); l--) {
         }
-        if (n >= 100000000000000000ULL) {  /* rounded up to 10^17 */
-            k++;
-            n = 10000000000000000ULL;
-        }
-        {  /* in two 32-bit halves: 9 + 8 digits */
-            unsigned hi = (unsigned)(n / 100000000ULL), lo = (unsigned)(n % 100000000ULL);
-            for (i = 16; i >= 9; i--) {
-                d[i] = (char)('0' + lo % 10);
-                lo /= 10;
-            }
-            for (; i >= 0; i--) {
-                d[i] = (char)('0' + hi % 10);
-                hi /= 10;
-            }
-        }
-        for (nd = 17; nd > 1 && d[nd - 1] == '0'; nd--) {
-        }
-        if (v < 0) *p++ = '-';
-        if (k >= 0 && k < 17) {  /* like %g: fixed notation for 1e-5 <= |v| < 1e17 */
-            for (i = 0; i <= k; i++) *p++ = i < nd ? d[i] : '0';
-            if (nd > k + 1) {
-                *p++ = '.';
-                for (i = k + 1; i < nd; i++) *p++ = d[i];
-            }
-        } else if (k < 0 && k >= -5) {
-            *p++ = '0';
-            *p++ = '.';
-            for (i = -1; i > k; i--) *p++ = '0';
-            for (i = 0; i < nd; i++) *p++ = d[i];
-        } else {
-            *p++ = d[0];
-            if (nd > 1) {
-                *p++ = '.';
-                for (i = 1; i < nd; i++) *p++ = d[i];
-            }
-            *p++ = 'e';
-            *p++ = k < 0 ? '-' : '+';
-            if (k < 0) k = -k;
-            if (k < 10) *p++ = '0';
-            else *p++ = (char)('0' + k / 10);
-            *p++ = (char)('0' + k % 10);
-        }
-        return p;
     }
-#endif
-    return p + snprintf(p, HK_CSV_MAX_CHARS, "%.17g", v);
+    l += e;   /* floor(log2 v) */
+    k = l >= 0 ? (l * 78913) >> 18 : -((-l * 78913 + 262143) >> 18);   /* ~ floor(log10 v) */
+    n = scaled(m, e, 16 - k);
+    if (n >= E17) n = scaled(m, e, 16 - ++k);
+    else if (n < E16) n = scaled(m, e, 16 - --k);
+    if (n >= E17) {   /* rounded up to 10^17 */
+        n = E16;
+        k++;
+    }
+    d[0] = (char)('0' + n / E16);
+    n %= E16;
+    hi = digits8((uint32_t)(n / E8));
+    lo = digits8((uint32_t)(n % E8));
+    nd = lo ? 17 - __builtin_clzll(lo) / 8 : hi ? 9 - __builtin_clzll(hi) / 8 : 1;
+    hi += ASCII_ZEROS;
+    lo += ASCII_ZEROS;
+    memcpy(d + 1, &hi, 8);
+    memcpy(d + 9, &lo, 8);
+    memset(d + 17, '0', sizeof d - 17);
+    if (k >= 0 && k < 17) {   /* fixed notation where %g has it: 1e-4 <= |v| < 1e17 */
+        memcpy(p, d, 17);
+        if (nd <= k + 1) return p + k + 1;
+        p[k + 1] = '.';
+        memcpy(p + k + 2, d + k + 1, 16);
+        return p + nd + 1;
+    }
+    if (k < 0 && k >= -4) {
+        memcpy(p, "0.000000", 8);
+        memcpy(p + 1 - k, d, 17);
+        return p + 1 - k + nd;
+    }
+    p[0] = d[0];
+    p[1] = '.';
+    memcpy(p + 2, d + 1, 16);
+    p += nd > 1 ? nd + 1 : 1;
+    *p++ = 'e';
+    *p++ = k < 0 ? '-' : '+';
+    if (k < 0) k = -k;
+    if (k >= 100) {
+        *p++ = (char)('0' + k / 100);
+        k %= 100;
+    }
+    memcpy(p, PAIRS + 2 * k, 2);
+    return p + 2;
+}
+
+size_t hk_csv_capacity(size_t rows, size_t columns) {
+    return rows * (columns + 1) * HK_CSV_MAX_CHARS;
 }
 
 size_t hk_format_csv(const double *time, const double *values, size_t rows, size_t columns,
                      char *out, size_t cap) {
     size_t r, c;
     char *p = out;
-    if (cap / HK_CSV_MAX_CHARS < rows * (columns + 1)) return 0;
+    if (cap < hk_csv_capacity(rows, columns)) return 0;
     for (r = 0; r < rows; r++) {
         p = write_double(time[r], p);
         for (c = 0; c < columns; c++) {

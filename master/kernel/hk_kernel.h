@@ -78,9 +78,11 @@ size_t hk_columns(const hk_kernel *k);
 int64_t hk_now_ns(void);
 
 /* Formats rows as CSV lines "t,v1,...,vn\n", each value with 17 significant digits (trailing
- * zeros dropped), which read back to the same double; returns the bytes written, or 0 when
- * cap is too small (HK_CSV_MAX_CHARS per value is always enough). */
-#define HK_CSV_MAX_CHARS 25
+ * zeros dropped, at most 24 characters), which read back to the same double; returns the
+ * bytes written, or 0 when cap is less than hk_csv_capacity(rows, columns) (HK_CSV_MAX_CHARS
+ * a value: the formatter writes ahead of the text it keeps). */
+#define HK_CSV_MAX_CHARS 40
+size_t hk_csv_capacity(size_t rows, size_t columns);
 size_t hk_format_csv(const double *time, const double *values, size_t rows, size_t columns,
                      char *out, size_t cap);
 

@@ -68,6 +68,8 @@ def _library() -> ctypes.CDLL:
     lib.hk_run.argtypes = [c_void_p, c_int64, c_int64, c_int64, _D, _D, c_int64, c_int64,
                            c_int64, _D, POINTER(_Report)]
     lib.hk_now_ns.restype = c_int64
+    lib.hk_csv_capacity.restype = c_size_t
+    lib.hk_csv_capacity.argtypes = [c_size_t, c_size_t]
     lib.hk_format_csv.restype = c_size_t
     lib.hk_format_csv.argtypes = [_D, _D, c_size_t, c_size_t, c_char_p, c_size_t]
     return lib
@@ -198,7 +200,7 @@ class CsvFormatter:
         rows, cols = values.shape
         time = np.ascontiguousarray(time, dtype=np.float64)
         values = np.ascontiguousarray(values, dtype=np.float64)
-        cap = rows * (cols + 1) * 25
+        cap = self._lib.hk_csv_capacity(rows, cols)
         if len(self._buf) < cap:
             self._buf = np.zeros(cap, dtype=np.uint8)
         n = self._lib.hk_format_csv(time.ctypes.data_as(_D), values.ctypes.data_as(_D), rows,
