@@ -10,7 +10,7 @@ from typing import IO, Iterator, Sequence
 
 from hybridsim.errors import ConfigurationError
 
-__all__ = ["atomic_open", "atomic_path", "check_target"]
+__all__ = ["atomic_open", "atomic_path", "check_target", "temporary_beside"]
 
 
 def _umask() -> int:
@@ -19,16 +19,22 @@ def _umask() -> int:
     return mask
 
 
+def temporary_beside(path: Path) -> tuple[int, Path]:
+    """A new file in path's folder, to be renamed onto path: (descriptor, its path)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix or ".tmp",
+                               dir=path.parent)
+    os.chmod(tmp, 0o666 & ~_umask())   # mkstemp makes 0600; a file written normally follows
+                                       # the umask
+    return fd, Path(tmp)
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
     """Yields a temporary path next to `path`; renamed onto `path` if the block succeeds."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix or ".tmp",
-                               dir=path.parent)
+    fd, tmp = temporary_beside(path)
     os.close(fd)
-    os.chmod(tmp, 0o666 & ~_umask())   # mkstemp makes 0600; a file written normally follows
-                                       # the umask
     try:
         yield Path(tmp)
         os.replace(tmp, path)

@@ -1,9 +1,12 @@
 """Writing a run's results as it runs: CSV with a commented header of settings and versions,
 or .npz, or .mat. `ResultWriter` is an observer of the run: every chunk of rows goes to a
-temporary part file beside the target, so memory stays flat in the run's length; at the end
-the header (which holds the outcome) and the rows are assembled into a temporary file in the
-target folder and renamed onto the target. A run that stops early (failure, Ctrl-C, SIGTERM)
-is written too, and its header says so (`completed: false`, `error`)."""
+temporary file beside the target as it comes, so memory stays flat in the run's length, and
+at the end that file is renamed onto the target. A CSV file is written in place: its header
+keeps OUTCOME_BYTES for the lines known only at the end (wall time, steps, completed, error,
+warnings), filled in then, the last line padded with blanks (JSON allows them); an outcome
+that does not fit is written with the header into a new file, the rows copied after it.
+.npz and .mat are assembled at the end from part files. A run that stops early (failure,
+Ctrl-C, SIGTERM) is written too, and its header says so (`completed: false`, `error`)."""
 from __future__ import annotations
 
 import contextlib
@@ -24,29 +27,31 @@ import fmpy
 import numpy as np
 
 from hybridsim import __version__
-from hybridsim.atomic import atomic_path, check_target
+from hybridsim.atomic import atomic_path, check_target, temporary_beside
 from hybridsim.cosim.observers import Chunk, Observer
 from hybridsim.errors import ConfigurationError
 
 if TYPE_CHECKING:
-    from hybridsim.cosim.simulation import Result, Simulation
+    from hybridsim.cosim.simulation import Matches, Result, Settings, Simulation
 
 __all__ = ["ResultWriter", "write_result", "check_output", "metadata", "FORMATS"]
 
 FORMATS = (".csv", ".npz", ".mat")
+OUTCOME_BYTES = 512   # of a CSV header, for the outcome lines (about 110 bytes without error)
 _BLOCK = 1 << 20
 
 
-def _append(src: Path, out: IO[bytes]) -> None:
-    """Appends a part file to out, in the kernel where it can (copy_file_range)."""
+def _append(src: Path, out: IO[bytes], start: int = 0) -> None:
+    """Appends a file from byte `start` on to out, in the kernel where it can
+    (copy_file_range)."""
     out.flush()
     with open(src, "rb") as f:
-        size = os.fstat(f.fileno()).st_size
+        size = os.fstat(f.fileno()).st_size - start
         try:
             offset = out.tell()
             done = 0
             while done < size:
-                n = os.copy_file_range(f.fileno(), out.fileno(), size - done, done,
+                n = os.copy_file_range(f.fileno(), out.fileno(), size - done, start + done,
                                        offset + done)
                 if n == 0:
                     break
@@ -56,25 +61,32 @@ def _append(src: Path, out: IO[bytes]) -> None:
                 return
         except (AttributeError, OSError):
             pass
-        f.seek(0)
-        out.seek(0, os.SEEK_END)
-        out.truncate(out.tell())
+        f.seek(start)
+        out.seek(offset)
+        out.truncate(offset)
         shutil.copyfileobj(f, out, _BLOCK)
 
 
-def metadata(result: "Result") -> dict[str, object]:
-    """Settings, versions and outcome of a run, as plain JSON-able values."""
-    settings = asdict(result.settings)
-    settings["parameter_sets"] = [[c, str(p)] for c, p in result.settings.parameter_sets]
+def header(system: str, settings: "Settings", matched: "Matches",
+           guids: dict[str, str]) -> dict[str, object]:
+    """What a run's results file says of it before it starts: system, versions, settings."""
+    values = asdict(settings)
+    values["parameter_sets"] = [[c, str(p)] for c, p in settings.parameter_sets]
     return {
-        "system": result.system,
+        "system": system,
         "hybridsim": __version__,
         "fmpy": fmpy.__version__,
         "numpy": np.__version__,
         "python": platform.python_version(),
-        "settings": settings,
-        "matched_connections": result.matched,
-        "fmu_guids": result.guids,
+        "settings": values,
+        "matched_connections": matched,
+        "fmu_guids": guids,
+    }
+
+
+def outcome(result: "Result") -> dict[str, object]:
+    """What a run's results file says of it when it has ended."""
+    return {
         "wall_time_s": round(result.wall_time, 6),
         "steps": result.steps,
         "iterations": result.iterations,
@@ -82,6 +94,12 @@ def metadata(result: "Result") -> dict[str, object]:
         "error": str(result.error) if result.error else None,
         "warnings": result.warnings,
     }
+
+
+def metadata(result: "Result") -> dict[str, object]:
+    """Settings, versions and outcome of a run, as plain JSON-able values."""
+    return {**header(result.system, result.settings, result.matched, result.guids),
+            **outcome(result)}
 
 
 def check_output(path: str | Path, setting: str = "output") -> Path:
@@ -100,25 +118,32 @@ class ResultWriter(Observer):
         self.format = self.path.suffix.lower()
 
     def started(self, sim: "Simulation", names: Sequence[str]) -> None:
-        self.open(names)
+        self.open(names, header(sim.system.name, sim.settings, sim.matched,
+                                {c: comp.guid for c, comp in sim.components.items()}))
 
-    def open(self, names: Sequence[str]) -> None:
-        """Creates the part files for rows of these variables."""
+    def open(self, names: Sequence[str], head: dict[str, object]) -> None:
+        """Creates the files for rows of these variables; `head`: the header (see header)."""
         self.names = list(names)
         self.rows = 0
-        count = len(names) + 1 if self.format == ".mat" else 2 if self.format == ".npz" else 1
         self._paths: list[Path] = []
         self._files: list[IO[bytes]] = []
+        self._format = None
+        if self.format == ".csv":
+            fd, tmp = temporary_beside(self.path)
+            self._paths.append(tmp)
+            self._files.append(os.fdopen(fd, "wb"))
+            self._head = _comment_lines(head)
+            self._files[0].write(self._head + b" " * (OUTCOME_BYTES - 1) + b"\n"
+                                 + self._names_line())
+            from hybridsim.cosim.kernel import CsvFormatter, library_path
+            if library_path().is_file():
+                self._format = CsvFormatter()
+        count = len(names) + 1 if self.format == ".mat" else 2 if self.format == ".npz" else 0
         for j in range(count):   # .mat: column by column (MAT files store matrices so)
             fd, part = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=f".part{j}",
                                         dir=self.path.parent)
             self._paths.append(Path(part))
             self._files.append(os.fdopen(fd, "wb"))
-        self._format = None
-        if self.format == ".csv":
-            from hybridsim.cosim.kernel import CsvFormatter, library_path
-            if library_path().is_file():
-                self._format = CsvFormatter()
         self._queue: queue.Queue = queue.Queue(self.QUEUE)
         self._failure: BaseException | None = None
         self._thread = threading.Thread(target=self._work, name="hybridsim-writer", daemon=True)
@@ -172,14 +197,15 @@ class ResultWriter(Observer):
             self._join()
             for f in self._files:
                 f.close()
-            meta = metadata(result)
-            with atomic_path(self.path) as tmp:
-                if self.format == ".csv":
-                    self._write_csv(tmp, meta)
-                elif self.format == ".npz":
-                    self._write_npz(tmp, meta)
-                else:
-                    self._write_mat(tmp, meta)
+            if self.format == ".csv":
+                self._finish_csv(result)
+            else:
+                meta = metadata(result)
+                with atomic_path(self.path) as tmp:
+                    if self.format == ".npz":
+                        self._write_npz(tmp, meta)
+                    else:
+                        self._write_mat(tmp, meta)
             result.output = self.path
         finally:
             self.aborted()
@@ -192,11 +218,25 @@ class ResultWriter(Observer):
         for part in self._paths:
             part.unlink(missing_ok=True)
 
-    def _write_csv(self, tmp: Path, meta: dict[str, object]) -> None:
-        with open(tmp, "wb") as out:
-            head = "".join(f"# {k}: {json.dumps(v, default=str)}\n" for k, v in meta.items())
-            out.write((head + ",".join(["time"] + self.names) + "\n").encode())
-            _append(self._paths[0], out)
+    def _names_line(self) -> bytes:
+        return (",".join(["time"] + self.names) + "\n").encode()
+
+    def _finish_csv(self, result: "Result") -> None:
+        """Fills in the outcome lines and renames the file onto the target; where they do not
+        fit, writes the header into a new file and copies the rows after it."""
+        head = _comment_lines(header(result.system, result.settings, result.matched,
+                                     result.guids))
+        end = _comment_lines(outcome(result))
+        if head == self._head and len(end) <= OUTCOME_BYTES:
+            with open(self._paths[0], "r+b") as f:
+                f.seek(len(head))
+                f.write(end[:-1] + b" " * (OUTCOME_BYTES - len(end)) + b"\n")
+            os.replace(self._paths[0], self.path)
+            return
+        with atomic_path(self.path) as tmp, open(tmp, "wb") as out:
+            out.write(head + end + self._names_line())
+            _append(self._paths[0], out,
+                    len(self._head) + OUTCOME_BYTES + len(self._names_line()))
 
     def _write_npz(self, tmp: Path, meta: dict[str, object]) -> None:
         arrays = [("time.npy", self._paths[0], (self.rows,)),
@@ -219,6 +259,10 @@ class ResultWriter(Observer):
             _mat_doubles(out, "values", self.rows, len(self.names), self._paths[1:])
             _mat_cell_of_strings(out, "names", self.names)
             _mat_string(out, "metadata", json.dumps(meta, default=str))
+
+
+def _comment_lines(items: dict[str, object]) -> bytes:
+    return "".join(f"# {k}: {json.dumps(v, default=str)}\n" for k, v in items.items()).encode()
 
 
 # -- MAT-file level 5 (MATLAB's documented format), written by columns --------------------------
@@ -278,7 +322,8 @@ def _mat_cell_of_strings(out: IO[bytes], name: str, items: list[str]) -> None:
 def write_result(result: "Result", path: str | Path) -> Path:
     """Writes a Result held in memory to path (the format follows the extension)."""
     writer = ResultWriter(path)
-    writer.open(result.names)
+    writer.open(result.names, header(result.system, result.settings, result.matched,
+                                     result.guids))
     try:
         writer.advanced(Chunk(result.steps, result.time, result.values, None))
     except BaseException:
