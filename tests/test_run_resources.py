@@ -75,6 +75,29 @@ def test_streamed_files_hold_exactly_what_was_recorded(tmp_path):
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]   # no part files
 
 
+@pytest.mark.parametrize("warnings", [0, 40], ids=["outcome in place", "outcome too long"])
+def test_csv_outcome_written_in_place_or_with_the_rows_copied(tmp_path, warnings):
+    """The CSV header keeps OUTCOME_BYTES for the outcome, filled in at the end (the rows are
+    written once); 40 warnings of 60 characters do not fit, so header and outcome go into a
+    new file with the rows copied after them. Both read back the same, bit for bit."""
+    from dataclasses import replace
+    from hybridsim.cosim.results import OUTCOME_BYTES
+    r = run_system(ANALOGUE, Settings(stop_time=0.05), SEARCH)
+    r = replace(r, warnings=[f"seat: warning {i} " + "x" * 45 for i in range(warnings)])
+    path = write_result(r, tmp_path / "r.csv")
+    meta, header, csv = read_csv(path)
+    assert meta["warnings"] == r.warnings and meta["completed"] is True
+    assert header == ["time"] + r.names
+    assert csv.tobytes() == np.column_stack([r.time, r.values]).tobytes()
+    lines = path.read_bytes().split(b"\n")
+    last = next(ln for ln in lines if ln.startswith(b"# warnings: "))
+    assert (len(last) + 1 == OUTCOME_BYTES - sum(
+        len(ln) + 1 for ln in lines if ln.startswith((b"# wall_time_s", b"# steps", b"# iter",
+                                                      b"# completed", b"# error")))
+            ) == (warnings == 0)
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
 @pytest.mark.parametrize("umask", [0o022, 0o077, 0o002])
 def test_result_file_mode_follows_the_umask(tmp_path, umask):
     r = run_system(ANALOGUE, Settings(stop_time=0.01), SEARCH)
@@ -138,8 +161,8 @@ def test_sigterm_keeps_partial_results_and_removes_temp_folders(tmp_path):
     csv = tmp_path / "r.csv"
     p = cli(str(COUPLED), "--stop-time", "1e4", "--step", "1e-4", "--output", str(csv),
             env={"TMPDIR": str(tmp)})
-    _wait_for(lambda: any(tmp_path.glob(".r.csv.*.part0"))
-              and next(tmp_path.glob(".r.csv.*.part0")).stat().st_size > 0)
+    _wait_for(lambda: any(tmp_path.glob(".r.csv.*"))   # rows written beyond the header
+              and next(tmp_path.glob(".r.csv.*")).stat().st_size > 1 << 16)
     assert _ours(tmp, p.pid)   # the run's unpacked FMUs
     p.send_signal(signal.SIGTERM)
     _, err = p.communicate(timeout=60)
@@ -166,3 +189,50 @@ def test_a_killed_runs_folders_are_removed_by_the_next_run(tmp_path):
     assert out.returncode == 0, out.stderr
     assert not _ours(tmp, p.pid)   # ... until the next run removes them
     assert not list(tmp.iterdir())
+
+
+def test_realtime_statistics_match_numpy_across_chunks():
+    """The monitor's constant-memory statistics (1 us bins) against numpy on the whole
+    series: overruns and maximum exact, jitter to 1e-9 (sums in a different order),
+    percentiles within one bin (1 us) above the exact ones (upper bin edges). Values beyond
+    the histogram's range (-10 ms, +100 ms) land in its end bins."""
+    from types import SimpleNamespace
+    from hybridsim.cosim.observers import Chunk, RealtimeMonitor
+    rng = np.random.default_rng(3)
+    chunks = [rng.normal(-60e-6, 20e-6, 10000), np.r_[rng.normal(-60e-6, 20e-6, 9990),
+                                                      rng.uniform(0, 2e-3, 9), 0.25],
+              np.r_[-0.02, rng.normal(-40e-6, 30e-6, 5000)]]
+    monitor = RealtimeMonitor()
+    sim = SimpleNamespace(scheduling="normal", settings=Settings(realtime=True))
+    monitor.started(sim, [])  # type: ignore[arg-type]
+    for x in chunks:
+        monitor.advanced(Chunk(len(x), np.zeros(0), np.zeros((0, 0)), x))
+    r = SimpleNamespace()
+    monitor.finished(r)  # type: ignore[arg-type]
+    x = np.concatenate(chunks)
+    st = r.realtime
+    assert (st.steps, st.overruns, st.max_lateness) == (len(x), np.count_nonzero(x > 0), 0.25)
+    assert st.jitter == pytest.approx(np.std(x), rel=1e-9)
+    for got, q in ((st.p99_lateness, 99), (st.p999_lateness, 99.9)):
+        exact = np.percentile(x, q, method="inverted_cdf")
+        assert exact <= got + 1e-12 and got - exact <= 1e-6 + 1e-12
+    assert st.pacing == "spin" and st.scheduling == "normal"
+
+
+@pytest.mark.parametrize("pacing", ["spin", "sleep"])
+def test_both_pacings_follow_the_wall_clock(pacing):
+    """0.2 s simulated with --realtime takes at least 0.2 s of wall time either way, and the
+    summary says how the run waited."""
+    out = subprocess.run([sys.executable, "-m", "hybridsim", "run", str(ANALOGUE), "--fmus",
+                          str(FMU_DIR), "--stop-time", "0.2", "--realtime", "--pacing", pacing],
+                         capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert out.returncode == 0, out.stderr
+    wall = float(out.stdout.split(" s wall time")[0].rsplit(" ", 1)[1])
+    assert wall >= 0.199
+    assert ("spinning to" if pacing == "spin" else "sleeping until") in out.stdout
+
+
+def test_unknown_pacing_is_refused():
+    from hybridsim.errors import ConfigurationError
+    with pytest.raises(ConfigurationError, match="'doze': use one of spin, sleep"):
+        Settings(realtime=True, pacing="doze").check()

@@ -5,11 +5,13 @@ run are what to compare, absolute times are noisy).
 For each archive and step, in rounds interleaving the cases (median of the rounds):
   master      `hybridsim run` loop (C kernel), one variable recorded in memory
   master+csv  the same loop recording every output, streamed to a CSV file (its assembly too)
+  csv 2 cores the same with a second core for the writer thread (where there is one)
   C floor     hk_driver: the same FMU binaries, start values and loop in C, no master
   doStep      the FMUs' own work: fmi2DoStep alone, in the same C driver
   fmpy        fmpy's SSP runner (fmpy.ssp.simulation.simulate_ssp; per step, without set-up)
   Ecos        Ecos (ecospy), one thread, per step after init(0, "scenario")
-It prints us/step and the ratios master/C floor, master+csv/C floor and Ecos/master.
+It prints us/step and the ratios master/C floor, master+csv/C floor, csv 2 cores/C floor and
+Ecos/master.
 """
 from __future__ import annotations
 
@@ -35,7 +37,7 @@ from hybridsim.ssp.reader import open_system
 ARCHIVES = ("two_dof_analogue", "uncoupled", "coupled", "uncoupled_mast", "coupled_mast")
 DRIVER = ROOT / "build" / "kernel" / "hk_driver"
 MINIMAL = ["airframe.hub.F"]   # every archive has it
-CASES = ("master", "master+csv", "C floor", "doStep", "fmpy", "Ecos")
+CASES = ("master", "master+csv", "csv 2 cores", "C floor", "doStep", "fmpy", "Ecos")
 
 class Stopped(Exception):
     """The master's run stopped early (divergence, a unit's error) after `steps` steps."""
@@ -45,10 +47,21 @@ class Stopped(Exception):
         self.steps, self.error = steps, error
 
 
+def _csv_run(system: object, h: float, steps: int, folder: Path,
+             parameters: dict[str, object]) -> float:
+    """us/step of a run recording every output to CSV, from start to renamed file."""
+    with Simulation(system, Settings(step=h, stop_time=steps * h,   # type: ignore[arg-type]
+                                     parameters=parameters)) as sim:
+        (folder / "all.csv").unlink(missing_ok=True)   # not the run's work
+        t = time.perf_counter()
+        sim.run([ResultWriter(folder / "all.csv")], keep=[])
+        return (time.perf_counter() - t) / steps * 1e6
+
+
 def _master(ssp: Path, h: float, steps: int, folder: Path,
-            parameters: dict[str, object]) -> dict[str, float]:
-    """us/step of the master (minimal recording, then every output to CSV) and of the C
-    driver on the plan of the same run."""
+            parameters: dict[str, object], cpu: int, second: int | None) -> dict[str, float]:
+    """us/step of the master (minimal recording, then every output to CSV, on one core and
+    on two) and of the C driver on the plan of the same run."""
     out = {}
     with open_system(ssp) as system:
         settings = Settings(step=h, stop_time=steps * h, record=MINIMAL, parameters=parameters)
@@ -63,12 +76,14 @@ def _master(ssp: Path, h: float, steps: int, folder: Path,
             values = dict(x.split("=") for x in line.split())
             out["C floor"] = float(values["loop_us_per_step"])
             out["doStep"] = float(values["do_step_us_per_step"])
-        with Simulation(system, Settings(step=h, stop_time=steps * h,
-                                         parameters=parameters)) as sim:
-            (folder / "all.csv").unlink(missing_ok=True)   # not the run's work
-            t = time.perf_counter()
-            r = sim.run([ResultWriter(folder / "all.csv")], keep=[])
-            out["master+csv"] = (time.perf_counter() - t) / steps * 1e6
+        out["master+csv"] = _csv_run(system, h, steps, folder, parameters)
+        out["csv 2 cores"] = math.nan
+        if second is not None:   # the writer thread inherits the starting thread's affinity
+            os.sched_setaffinity(0, {cpu, second})
+            try:
+                out["csv 2 cores"] = _csv_run(system, h, steps, folder, parameters)
+            finally:
+                os.sched_setaffinity(0, {cpu})
     return out
 
 
@@ -95,10 +110,11 @@ def _ecos(ssp: Path, h: float, steps: int, cpu: int) -> float:
 
 
 def measure(ssp: Path, h: float, steps: int, fmpy_steps: int, rounds: int, folder: Path,
-            parameters: dict[str, object], cpu: int = 0) -> dict[str, float]:
+            parameters: dict[str, object], cpu: int = 0,
+            second: int | None = None) -> dict[str, float]:
     samples: dict[str, list[float]] = {c: [] for c in CASES}
     for _ in range(rounds):
-        for case, value in _master(ssp, h, steps, folder, parameters).items():
+        for case, value in _master(ssp, h, steps, folder, parameters, cpu, second).items():
             samples[case].append(value)
         samples["fmpy"].append(_fmpy(ssp, h, fmpy_steps))
         samples["Ecos"].append(_ecos(ssp, h, steps, cpu))
@@ -113,7 +129,7 @@ def _measure_case(ssp: Path, h: float, args: argparse.Namespace,
     for _ in range(3):
         try:
             return measure(ssp, h, steps, min(args.fmpy_count, steps), args.rounds, folder,
-                           parameters, args.cpu), note
+                           parameters, args.cpu, args.second), note
         except Stopped as e:
             if isinstance(e.error, DivergenceError) and e.steps >= 100:
                 steps = int(0.9 * e.steps)
@@ -139,15 +155,20 @@ def main(argv: list[str] | None = None) -> int:
                    "slow; default 1000)")
     p.add_argument("--rounds", type=int, default=3, help="rounds; the median is kept")
     p.add_argument("--cpu", type=int, default=0, help="the core everything runs on "
-                   "(default 0; Ecos's thread pool is slower on 2 cores)")
+                   "(default 0; Ecos's thread pool is slower on 2 cores), but the case "
+                   "'csv 2 cores', which adds the next core allowed")
     args = p.parse_args(argv)
     if not DRIVER.is_file():
         p.error(f"{DRIVER} is not built: run 'make kernel'")
+    args.second = min(os.sched_getaffinity(0) - {args.cpu}, default=None)
     os.sched_setaffinity(0, {args.cpu})   # inherited by the driver and Ecos
     print(f"us/step, median of {args.rounds} rounds, {args.count} steps a run "
-          f"(fmpy {args.fmpy_count}), all on core {args.cpu}")
-    head = "".join(f"{c:>11}" for c in CASES)
-    print(f"{'archive':17} {'h [s]':>6}{head}  {'master/C':>8} {'csv/C':>6} {'Ecos/master':>11}")
+          f"(fmpy {args.fmpy_count}), all on core {args.cpu}"
+          + (f" ('csv 2 cores' on {args.cpu} and {args.second})" if args.second is not None
+             else " (no second core: 'csv 2 cores' not measured)"))
+    head = "".join(f"{c:>12}" for c in CASES)
+    print(f"{'archive':17} {'h [s]':>6}{head}  {'master/C':>8} {'csv/C':>6} {'csv2/C':>6} "
+          f"{'Ecos/master':>11}")
     with tempfile.TemporaryDirectory(prefix="hybridsim_bench_") as tmp:
         for name in ARCHIVES:
             ssp = Path(args.ssp) / f"{name}.ssp"
@@ -158,9 +179,10 @@ def main(argv: list[str] | None = None) -> int:
                 if m is None:
                     print(f"{name:17} {h:6.0e} failed: {note}")
                     continue
-                cells = "".join(f"{m[c]:11.2f}" for c in CASES)
+                cells = "".join(f"{m[c]:12.2f}" for c in CASES)
                 print(f"{name:17} {h:6.0e}{cells}  {m['master'] / m['C floor']:8.2f} "
-                      f"{m['master+csv'] / m['C floor']:6.2f} {m['Ecos'] / m['master']:11.2f}"
+                      f"{m['master+csv'] / m['C floor']:6.2f} "
+                      f"{m['csv 2 cores'] / m['C floor']:6.2f} {m['Ecos'] / m['master']:11.2f}"
                       f"{'  ' + note if note else ''}", flush=True)
     return 0
 

@@ -32,7 +32,7 @@ from typing import Sequence
 from hybridsim import __version__, defaults
 from hybridsim.defaults import (COMPARE_STEP, COMPARE_STOP_TIME, COUPLING_MODES, COUPLINGS,
                                 CRITICAL_DELAY_MAX, CRITICAL_DELAY_RESOLUTION,
-                                CRITICAL_DELAY_STOP_TIME, MAST_MODES)
+                                CRITICAL_DELAY_STOP_TIME, MAST_MODES, PACING_MODES)
 from hybridsim.errors import ConfigurationError, HybridsimError
 from hybridsim.paper import HUB_AMPLITUDE
 from hybridsim.seats import SEATS
@@ -103,7 +103,7 @@ def _settings(args: argparse.Namespace):  # noqa: ANN202
     return Settings(step=args.step, stop_time=args.stop_time, algorithm=args.algorithm,
                     delays=delays, compensation=compensation, parameters=params,
                     parameter_sets=psets, record=args.record or None,
-                    record_every=args.record_every, realtime=args.realtime,
+                    record_every=args.record_every, realtime=args.realtime, pacing=args.pacing,
                     divergence_bound=args.divergence_bound, coupling=args.coupling,
                     iterate=args.iterate or None, tolerance=args.tolerance,
                     max_iterations=args.max_iterations)
@@ -156,7 +156,8 @@ def cmd_run(args: argparse.Namespace) -> int:
                   f"({100 * rt.met_fraction:.3f} % on time); lateness max "
                   f"{rt.max_lateness * 1e3:.3f} ms, 99.9th percentile "
                   f"{rt.p999_lateness * 1e3:.3f} ms, 99th {rt.p99_lateness * 1e3:.3f} ms, "
-                  f"jitter (std) {rt.jitter * 1e3:.3f} ms; {rt.scheduling} scheduling")
+                  f"jitter (std) {rt.jitter * 1e3:.3f} ms; {rt.scheduling} scheduling, "
+                  f"{'spinning to' if rt.pacing == 'spin' else 'sleeping until'} the deadlines")
         if result.iterations:
             it = result.iterations
             print(f"iterative coupling: {it['total']} iterations over {it['steps']} steps, "
@@ -377,6 +378,11 @@ def _run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plot", help="write a figure of recorded accelerations to FILE (.png)")
     p.add_argument("--realtime", action="store_true", help="pace the steps to the wall clock "
                    "and report deadline overruns and lateness (what a rig run needs)")
+    p.add_argument("--pacing", choices=PACING_MODES, default=PACING_MODES[0],
+                   help="with --realtime, how to wait for each deadline: spin on the clock "
+                   "(default; keeps a core busy, the steadiest on virtual machines) or sleep "
+                   "to shortly before it under SCHED_FIFO where allowed (kinder to a shared "
+                   "machine; with a real-time kernel and an isolated core as good)")
     p.add_argument("--divergence-bound", type=float, default=defaults.DIVERGENCE_BOUND,
                    help="stop when a connection value exceeds this magnitude (default "
                    f"{defaults.DIVERGENCE_BOUND:g})")

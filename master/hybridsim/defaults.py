@@ -15,6 +15,7 @@ in `hybridsim.paper`.
 | `MAST_MODES` | model, ideal, none | `CompareSettings.mast`, `compare --mast` (first: default) |
 | `COUPLINGS` | midpoint, hold | `CompareSettings.coupling`, `compare --coupling` (ditto) |
 | `COUPLING_MODES` | explicit, iterative | `Settings.coupling`, `run --coupling` (ditto) |
+| `PACING_MODES` | spin, sleep | `Settings.pacing`, `run --pacing` (ditto) |
 | `CRITICAL_DELAY_STOP_TIME` | 20 s | `critical-delay --stop-time` |
 | `CRITICAL_DELAY_MAX` | 0.5 s | `critical-delay --max-delay` |
 | `CRITICAL_DELAY_RESOLUTION` | 2e-3 | `critical-delay --resolution` (bracket width / its top) |
@@ -25,7 +26,7 @@ from typing import Final
 
 __all__ = ["STEP", "DIVERGENCE_BOUND", "ALGORITHM", "ENGINE", "FALLBACK_STOP_TIME",
            "MAST_MODES", "COUPLINGS", "COMPARE_STEP", "COMPARE_STOP_TIME", "COUPLING_MODES",
-           "CRITICAL_DELAY_STOP_TIME", "CRITICAL_DELAY_MAX", "CRITICAL_DELAY_RESOLUTION"]
+           "PACING_MODES", "CRITICAL_DELAY_STOP_TIME", "CRITICAL_DELAY_MAX", "CRITICAL_DELAY_RESOLUTION"]
 
 #: A run's communication step [s].
 STEP: Final = 1e-3
@@ -49,6 +50,10 @@ COMPARE_STOP_TIME: Final = 6.0
 #: How `run` couples the components: each steps once per communication step (explicit), or
 #: each step is repeated with FMU-state rollback until the coupling converges (iterative).
 COUPLING_MODES: Final = ("explicit", "iterative")
+#: How a `--realtime` run waits for a deadline: on the clock, spinning (a core kept busy;
+#: under SCHED_FIFO only where the kernel's real-time throttle is off), or asleep under
+#: SCHED_FIFO where allowed, spinning the last 30 us (200 us without it).
+PACING_MODES: Final = ("spin", "sleep")
 #: `critical-delay`: simulated time of each run [s] (the growth is fitted over its second
 #: half), the largest delay searched [s], and the bracket's width as a fraction of its top.
 CRITICAL_DELAY_STOP_TIME: Final = 20.0

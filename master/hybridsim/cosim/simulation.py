@@ -60,6 +60,7 @@ class Settings:
     record: list[str] | None = None          # "component.variable" patterns; None: all outputs
     record_every: int = 1
     realtime: bool = False
+    pacing: str = defaults.PACING_MODES[0]   # of a realtime run: "spin" or "sleep"
     divergence_bound: float = defaults.DIVERGENCE_BOUND
     coupling: str = COUPLING_MODES[0]        # or "iterative": steps repeated with rollback
     iterate: list[str] | None = None         # iterated connection patterns; None: feedthrough
@@ -76,6 +77,9 @@ class Settings:
             if value is not None and not math.isfinite(value):
                 raise ConfigurationError(f"must be a finite number of seconds (got {value})",
                                          name)
+        if self.pacing not in defaults.PACING_MODES:
+            raise ConfigurationError(f"'{self.pacing}': use one of "
+                                     f"{', '.join(defaults.PACING_MODES)}", "pacing")
         if self.record_every < 1:
             raise ConfigurationError(f"must be at least 1 (got {self.record_every})",
                                      "record_every")
@@ -428,10 +432,11 @@ class Simulation:
                     error = e
                 else:
                     self._advanced(obs, Chunk(0, buf.time[:1], buf.values[:1], None))
-                with _realtime_priority(s.realtime) as fifo:
+                spin = s.pacing == "spin"
+                with _realtime_priority(s.realtime and (not spin or _rt_throttle_off())) as fifo:
                     self.scheduling = "SCHED_FIFO" if fifo else "normal"
-                    if s.realtime:   # with priority, sleep to 30 us before a deadline
-                        stepper.start_clock(30e-6 if fifo else 200e-6)
+                    if s.realtime:   # spin the whole step, or sleep to 30 us (200 us) before
+                        stepper.start_clock(s.step if spin else 30e-6 if fifo else 200e-6)
                     while error is None and steps < self.n_steps and not stop.reason:
                         done, rows, error = stepper.run(steps, min(chunk, self.n_steps - steps),
                                                         buf, stop)
@@ -488,6 +493,15 @@ def run_system(path: str | Path, settings: Settings, search: Sequence[Path] = ()
     observers = list(observers) + ([ProgressBar()] if progress else [])
     with open_system(path, search) as system, Simulation(system, settings) as sim:
         return sim.run(observers, keep, engine)
+
+
+def _rt_throttle_off() -> bool:
+    """Whether real-time tasks may take a whole core (sched_rt_runtime_us = -1): otherwise
+    Linux stops a spinning SCHED_FIFO task for 50 ms of every second."""
+    try:
+        return Path("/proc/sys/kernel/sched_rt_runtime_us").read_text().strip() == "-1"
+    except OSError:
+        return False
 
 
 @contextlib.contextmanager
