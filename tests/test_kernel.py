@@ -4,6 +4,7 @@ run diverges; its CSV formatter reads back exactly."""
 from __future__ import annotations
 
 import importlib.util
+import signal
 import struct
 import subprocess
 import sys
@@ -83,6 +84,48 @@ def test_divergence_stops_both_at_the_same_step(algorithm):
     assert "diverged at t =" in str(ref.error)
     assert 0 < ref.steps < 500
     assert_identical(ref, ker)
+
+
+def test_paced_run_on_the_kernel_thread_is_bit_identical(monkeypatch):
+    """A paced run steps on the kernel's own thread through a ring of PACER_SLOTS chunks
+    (here 25 of 20 steps, so the ring turns over 8 times) and records the same values, bit for
+    bit, as an unpaced Python run; every step's lateness reaches the monitor, and the run
+    lasts at least its simulated time."""
+    from hybridsim.cosim import simulation
+    monkeypatch.setattr(simulation, "REALTIME_CHUNK", 0.02)
+    settings = dict(step=1e-3, stop_time=0.5, algorithm="gauss-seidel",
+                    delays={"*": 2.5e-3}, compensation={"*": "poly1"})
+    path = ROOT / "ssp" / "coupled.ssd"
+    ref = run_system(path, Settings(**settings), SEARCH, engine="python")
+    ker = run_system(path, Settings(**settings, realtime=True), SEARCH, engine="kernel")
+    assert_identical(ref, ker)
+    assert ker.realtime.steps == 500 and ker.wall_time >= 0.5
+
+
+def test_paced_divergence_and_stop_end_the_kernel_thread(monkeypatch):
+    """A divergence in a paced run stops it at the same step and with the same rows as the
+    Python loop; a stop (as Ctrl-C sets it) ends the thread after its chunk in progress, the
+    rows so far kept."""
+    from hybridsim.cosim import simulation
+    monkeypatch.setattr(simulation, "REALTIME_CHUNK", 0.005)
+    path = ROOT / "ssp" / "coupled.ssd"
+    settings = dict(step=1e-4, stop_time=0.05, divergence_bound=5.0)
+    ref = run_system(path, Settings(**settings), SEARCH, engine="python")
+    ker = run_system(path, Settings(**settings, realtime=True), SEARCH, engine="kernel")
+    assert "diverged at t =" in str(ker.error)
+    assert_identical(ref, ker)
+
+    class StopAfter(simulation.Observer):
+        def advanced(self, chunk) -> None:  # noqa: ANN001
+            if chunk.steps >= 150:
+                signal.raise_signal(signal.SIGINT)
+
+    r = run_system(path, Settings(step=1e-4, stop_time=1.0, realtime=True), SEARCH,
+                   engine="kernel", observers=[StopAfter()])
+    assert "interrupted" in str(r.error) and "Ctrl-C" in str(r.error)
+    from hybridsim.cosim.kernel import PACER_SLOTS
+    assert 150 <= r.steps <= 150 + 50 * (PACER_SLOTS + 1)   # chunks of 50 steps ahead
+    assert len(r.time) == r.steps + 1 and r.time[-1] == pytest.approx(r.steps * 1e-4)
 
 
 def test_each_fmu_file_is_extracted_once_per_run():

@@ -21,10 +21,11 @@ endif()
 # reference does (bit-identical results are tested).
 set(flags -Wall -Wextra -Wpedantic -Werror -ffp-contract=off)
 
-add_library(hybridsim_kernel SHARED hk_kernel.c hk_format.c hk_kernel.h hk_pow10.h)
+find_package(Threads REQUIRED)
+add_library(hybridsim_kernel SHARED hk_kernel.c hk_format.c hk_pacer.c hk_kernel.h hk_pow10.h)
 target_include_directories(hybridsim_kernel PRIVATE ${FMI_HEADERS_DIR})
 target_compile_options(hybridsim_kernel PRIVATE ${flags})
-target_link_libraries(hybridsim_kernel PRIVATE m)
+target_link_libraries(hybridsim_kernel PRIVATE m Threads::Threads)
 target_link_options(hybridsim_kernel PRIVATE -Wl,--no-undefined)
 
 add_executable(hk_driver hk_driver.c hk_kernel.c hk_kernel.h)

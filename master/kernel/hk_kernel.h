@@ -74,6 +74,30 @@ int hk_run(hk_kernel *k, int64_t k0, int64_t n, int64_t record_every, double *re
 
 size_t hk_columns(const hk_kernel *k);
 
+/* A paced run (start_ns > 0) on a thread of its own (hk_pacer.c): steps k0+1 .. k0+n in chunks
+ * of `chunk` steps, each into the next slot of a ring (the slot's buffers as for hk_run; its
+ * k0, n and report filled in). The caller takes the slots in order with hk_pacer_next (the
+ * slot's index; HK_PACER_WAIT after timeout_ns without one; HK_PACER_OVER when the run has
+ * ended: done, failed (see the last slot's report) or stopped) and gives each back with
+ * hk_pacer_release when done with its buffers. hk_pacer_stop ends the run after the chunk in
+ * progress; hk_pacer_free stops, waits for the thread and frees. The thread inherits the
+ * caller's scheduling (SCHED_FIFO where set). No FMU may be called by others meanwhile. */
+typedef struct {
+    double *time, *values, *lateness;
+    int64_t k0, n;
+    hk_report report;
+} hk_slot;
+typedef struct hk_pacer hk_pacer;
+#define HK_PACER_WAIT (-1)
+#define HK_PACER_OVER (-2)
+hk_pacer *hk_pacer_start(hk_kernel *k, hk_slot *slots, int n_slots, int64_t k0, int64_t n,
+                         int64_t chunk, int64_t record_every, int64_t rec_capacity,
+                         int64_t start_ns, int64_t spin_ns);
+int hk_pacer_next(hk_pacer *p, int64_t timeout_ns);
+void hk_pacer_release(hk_pacer *p);
+void hk_pacer_stop(hk_pacer *p);
+void hk_pacer_free(hk_pacer *p);
+
 /* CLOCK_MONOTONIC in nanoseconds (the clock of the real-time deadlines). */
 int64_t hk_now_ns(void);
 

@@ -12,7 +12,7 @@ import os
 from ctypes import POINTER, Structure, c_char_p, c_double, c_int, c_int64, c_size_t, c_void_p
 from functools import lru_cache
 from pathlib import Path
-from typing import TYPE_CHECKING, Sequence
+from typing import TYPE_CHECKING, Iterator, Sequence
 
 import numpy as np
 
@@ -49,7 +49,16 @@ class _Report(Structure):
                 ("connection", c_int), ("time", c_double), ("value", c_double)]
 
 
+class _Slot(Structure):
+    _fields_ = [("time", POINTER(c_double)), ("values", POINTER(c_double)),
+                ("lateness", POINTER(c_double)), ("k0", c_int64), ("n", c_int64),
+                ("report", _Report)]
+
+
 _D = POINTER(c_double)
+PACER_SLOTS = 3          # chunks a paced run may be ahead of the observers
+_PACER_WAIT, _PACER_OVER = -1, -2
+_PACER_POLL_NS = 50_000_000   # how often a wait for a chunk looks at Ctrl-C / SIGTERM
 
 
 @lru_cache(maxsize=None)
@@ -67,6 +76,12 @@ def _library() -> ctypes.CDLL:
     lib.hk_record.argtypes = [c_void_p, c_double, _D, POINTER(_Report)]
     lib.hk_run.argtypes = [c_void_p, c_int64, c_int64, c_int64, _D, _D, c_int64, c_int64,
                            c_int64, _D, POINTER(_Report)]
+    lib.hk_pacer_start.restype = c_void_p
+    lib.hk_pacer_start.argtypes = [c_void_p, POINTER(_Slot), c_int, c_int64, c_int64, c_int64,
+                                   c_int64, c_int64, c_int64, c_int64]
+    lib.hk_pacer_next.argtypes = [c_void_p, c_int64]
+    for name in ("hk_pacer_release", "hk_pacer_stop", "hk_pacer_free"):
+        getattr(lib, name).argtypes = [c_void_p]
     lib.hk_now_ns.restype = c_int64
     lib.hk_csv_capacity.restype = c_size_t
     lib.hk_csv_capacity.argtypes = [c_size_t, c_size_t]
@@ -150,8 +165,8 @@ class KernelStepper:
         self._report = _Report()
         self._start_ns = self._spin_ns = 0
 
-    def _fault(self) -> HybridsimError:
-        r = self._report
+    def _fault(self, r: _Report | None = None) -> HybridsimError:
+        r = r or self._report
         if r.status == 2:
             ex = self.sim.algorithm.exchanges[r.group]
             return DivergenceError(r.time, ex.names[r.connection], r.value, ex.bound)
@@ -181,6 +196,36 @@ class KernelStepper:
                                   buf.lateness.ctypes.data_as(_D),
                                   ctypes.byref(r))
         return r.steps, r.rows, self._fault() if status else None
+
+    def chunks(self, k0: int, n: int, chunk: int, buf: "_Buffers", stop: "_StopFlag"
+               ) -> Iterator[tuple[int, int, HybridsimError | None, "_Buffers"]]:
+        """Steps k0+1 .. k0+n in chunks: (steps, rows, failure or None, their buffers) each.
+        A paced run steps on a thread of the kernel's own, PACER_SLOTS chunks ahead at most,
+        so the observers' work between chunks makes no step late."""
+        if not self._start_ns:
+            from hybridsim.cosim.simulation import run_chunks
+            yield from run_chunks(self, k0, n, chunk, buf, stop)
+            return
+        bufs = [buf] + [buf.like() for _ in range(PACER_SLOTS - 1)]
+        slots = (_Slot * len(bufs))(*[_Slot(b.time.ctypes.data_as(_D),
+                                            b.values.ctypes.data_as(_D),
+                                            b.lateness.ctypes.data_as(_D)) for b in bufs])
+        lib = self._lib
+        pacer = lib.hk_pacer_start(self._k, slots, len(bufs), k0, n, chunk,
+                                   self.sim.settings.record_every, len(buf.time),
+                                   self._start_ns, self._spin_ns)
+        if not pacer:
+            raise HybridsimError("stepping kernel: could not start the pacing thread")
+        try:
+            while (i := lib.hk_pacer_next(pacer, _PACER_POLL_NS)) != _PACER_OVER:
+                if i != _PACER_WAIT:
+                    r = slots[i].report
+                    yield r.steps, r.rows, self._fault(r) if r.status else None, bufs[i]
+                    lib.hk_pacer_release(pacer)
+                if stop.reason:
+                    lib.hk_pacer_stop(pacer)
+        finally:
+            lib.hk_pacer_free(pacer)
 
     def close(self) -> None:
         if self._k:

@@ -13,7 +13,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Iterator, Sequence
+from typing import Iterable, Iterator, Protocol, Sequence
 
 import numpy as np
 
@@ -205,14 +205,43 @@ class PythonStepper:
         pass
 
 
+    def chunks(self, k0: int, n: int, chunk: int, buf: "_Buffers", stop: "_StopFlag"
+               ) -> Iterator[tuple[int, int, HybridsimError | None, "_Buffers"]]:
+        return run_chunks(self, k0, n, chunk, buf, stop)
+
+
+class Stepper(Protocol):
+    """What steps a run: PythonStepper here, KernelStepper in kernel.py."""
+
+    def run(self, k0: int, n: int, buf: "_Buffers",
+            stop: "_StopFlag") -> tuple[int, int, HybridsimError | None]: ...
+
+
+def run_chunks(stepper: Stepper, k0: int, n: int, chunk: int,
+               buf: "_Buffers", stop: "_StopFlag"
+               ) -> Iterator[tuple[int, int, HybridsimError | None, "_Buffers"]]:
+    """Steps k0+1 .. k0+n a chunk a call, in this thread, until a failure or a stop."""
+    steps = 0
+    while steps < n and not stop.reason:
+        done, rows, error = stepper.run(k0 + steps, min(chunk, n - steps), buf, stop)
+        steps += done
+        yield done, rows, error, buf
+        if error is not None:
+            return
+
+
 class _Buffers:
     """The rows of one chunk."""
 
     def __init__(self, steps: int, every: int, columns: int) -> None:
+        self.steps, self.every = steps, every
         rows = steps // every + 1
         self.time = np.zeros(rows)
         self.values = np.zeros((rows, columns))
         self.lateness = np.zeros(steps)
+
+    def like(self) -> "_Buffers":
+        return _Buffers(self.steps, self.every, self.values.shape[1])
 
 
 class _StopFlag:
@@ -437,12 +466,12 @@ class Simulation:
                     self.scheduling = "SCHED_FIFO" if fifo else "normal"
                     if s.realtime:   # spin the whole step, or sleep to 30 us (200 us) before
                         stepper.start_clock(s.step if spin else 30e-6 if fifo else 200e-6)
-                    while error is None and steps < self.n_steps and not stop.reason:
-                        done, rows, error = stepper.run(steps, min(chunk, self.n_steps - steps),
-                                                        buf, stop)
-                        steps += done
-                        self._advanced(obs, Chunk(steps, buf.time[:rows], buf.values[:rows],
-                                                  buf.lateness[:done] if s.realtime else None))
+                    if error is None:
+                        for done, rows, error, b in stepper.chunks(0, self.n_steps, chunk, buf,
+                                                                   stop):
+                            steps += done
+                            self._advanced(obs, Chunk(steps, b.time[:rows], b.values[:rows],
+                                                      b.lateness[:done] if s.realtime else None))
             if stop.reason and error is None and steps < self.n_steps:
                 error = HybridsimError(f"interrupted after t = {self.t0 + steps * s.step:.6g} s "
                                        f"({stop.reason}); the results up to then are kept")
