@@ -135,12 +135,10 @@ size_t hk_format_csv(const double *time, const double *values, size_t rows, size
     char *p = out;
     if (cap < hk_csv_capacity(rows, columns)) return 0;
     for (r = 0; r < rows; r++) {
-        p = write_double(time[r], p);
-        for (c = 0; c < columns; c++) {
-            *p++ = ',';
-            p = write_double(values[r * columns + c], p);
+        for (c = 0; c <= columns; c++) {   /* one call site, so that it is inlined */
+            p = write_double(c ? values[r * columns + c - 1] : time[r], p);
+            *p++ = c < columns ? ',' : '\n';
         }
-        *p++ = '\n';
     }
     return (size_t)(p - out);
 }
