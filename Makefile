@@ -10,7 +10,7 @@ STAMP := $(VENV)/.installed
 BUILD := build
 JOBS ?= 2
 
-.PHONY: all venv fmus fmus-asan kernel ssp demo readme interfaces test test-asan fuzz bench \
+.PHONY: all venv fmus fmus-asan kernel kernel-asan kernel-tsan ssp demo readme interfaces test test-asan fuzz bench \
 	plots stability clean help mingw wine
 
 all: fmus kernel ssp
@@ -66,6 +66,16 @@ $(BUILD)/kernel/CMakeCache.txt: $(STAMP)
 kernel: $(BUILD)/kernel/CMakeCache.txt
 	cmake --build $(BUILD)/kernel -j $(JOBS)
 
+# The kernel under AddressSanitizer/UBSan and under ThreadSanitizer (its pacing thread).
+$(BUILD)/kernel-%/CMakeCache.txt: $(STAMP)
+	cmake -S master/kernel -B $(BUILD)/kernel-$* -DCMAKE_BUILD_TYPE=Debug \
+	  -DKERNEL_SANITIZE=$(if $(filter tsan,$*),thread,address$(COMMA)undefined) \
+	  -DFMI_HEADERS_DIR=$$($(PY) -c "import fmpy, os; print(os.path.join(os.path.dirname(fmpy.__file__), 'c-code'))") \
+	  > /dev/null
+
+kernel-asan kernel-tsan: kernel-%: $(BUILD)/kernel-%/CMakeCache.txt
+	cmake --build $(BUILD)/kernel-$* -j $(JOBS)
+
 fmus: $(BUILD)/cmake/CMakeCache.txt
 	cmake --build $(BUILD)/cmake -j $(JOBS)
 
@@ -92,6 +102,7 @@ interfaces: fmus
 # The fuzz tests (tests/test_fmu_fuzz.py: the FMUs; tests/test_ssp_fuzz.py: archives and command
 # lines) run for FUZZ_SECONDS each: a few in `make test`, longer in `make fuzz`, which runs the
 # FMU fuzzing on the sanitizer build.
+COMMA := ,
 FUZZ_SECONDS ?= 2
 ASAN_RUN = LD_PRELOAD=$$(gcc -print-file-name=libasan.so) ASAN_OPTIONS=detect_leaks=0 \
   UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 HYBRIDSIM_EXPECT_SANITIZERS=1 \
@@ -101,9 +112,15 @@ test: fmus fmus-asan kernel ssp wine
 	HYBRIDSIM_FUZZ_SECONDS=$(FUZZ_SECONDS) $(PY) -m pytest -q
 	$(MAKE) --no-print-directory test-asan
 
-test-asan: fmus-asan
+test-asan: fmus-asan kernel-asan kernel-tsan
 	$(ASAN_RUN) HYBRIDSIM_FUZZ_SECONDS=$(FUZZ_SECONDS) \
 	  $(PY) -m pytest -q -m fmu_contract -p no:cacheprovider
+	$(ASAN_RUN) HYBRIDSIM_KERNEL=$(abspath $(BUILD)/kernel-asan/libhybridsim_kernel.so) \
+	  $(PY) -m pytest -q -p no:cacheprovider tests/test_kernel.py
+	LD_PRELOAD=$$(gcc -print-file-name=libtsan.so) TSAN_OPTIONS=halt_on_error=1 \
+	  HYBRIDSIM_EXPECT_SANITIZERS=1 \
+	  HYBRIDSIM_KERNEL=$(abspath $(BUILD)/kernel-tsan/libhybridsim_kernel.so) \
+	  $(PY) -m pytest -q -p no:cacheprovider tests/test_kernel.py -k "paced or instrumented"
 
 fuzz: FUZZ_SECONDS = 60
 fuzz: fmus-asan ssp

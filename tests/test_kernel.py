@@ -4,6 +4,7 @@ run diverges; its CSV formatter reads back exactly."""
 from __future__ import annotations
 
 import importlib.util
+import os
 import signal
 import struct
 import subprocess
@@ -126,6 +127,17 @@ def test_paced_divergence_and_stop_end_the_kernel_thread(monkeypatch):
     from hybridsim.cosim.kernel import PACER_SLOTS
     assert 150 <= r.steps <= 150 + 50 * (PACER_SLOTS + 1)   # chunks of 50 steps ahead
     assert len(r.time) == r.steps + 1 and r.time[-1] == pytest.approx(r.steps * 1e-4)
+
+
+@pytest.mark.skipif(os.environ.get("HYBRIDSIM_EXPECT_SANITIZERS") != "1"
+                    or "HYBRIDSIM_KERNEL" not in os.environ,
+                    reason="only for the sanitizer builds of the kernel (make test-asan)")
+def test_sanitizer_kernel_is_instrumented():
+    """make test-asan really runs these tests on an instrumented kernel."""
+    from hybridsim.cosim.kernel import library_path
+    libs = subprocess.run(["readelf", "-d", str(library_path())], capture_output=True,
+                          text=True, check=True).stdout   # NEEDED entries; ldd would load it
+    assert ("libasan" in libs and "libubsan" in libs) or "libtsan" in libs
 
 
 def test_each_fmu_file_is_extracted_once_per_run():

@@ -20,6 +20,13 @@ endif()
 # -ffp-contract=off: no fused multiply-add, so the kernel rounds exactly as the Python
 # reference does (bit-identical results are tested).
 set(flags -Wall -Wextra -Wpedantic -Werror -ffp-contract=off)
+# KERNEL_SANITIZE=address,undefined or thread: the builds `make test-asan` runs the kernel's
+# tests against (build/kernel-asan, build/kernel-tsan).
+set(KERNEL_SANITIZE "" CACHE STRING "-fsanitize= list for the kernel (empty: none)")
+if(KERNEL_SANITIZE)
+  list(APPEND flags -fsanitize=${KERNEL_SANITIZE} -fno-omit-frame-pointer -fno-sanitize-recover=all)
+  add_link_options(-fsanitize=${KERNEL_SANITIZE})
+endif()
 
 find_package(Threads REQUIRED)
 add_library(hybridsim_kernel SHARED hk_kernel.c hk_format.c hk_pacer.c hk_kernel.h hk_pow10.h)
