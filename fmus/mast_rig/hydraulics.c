@@ -55,11 +55,17 @@ void hyd_rates(const HydParams *p, const HydDerived *d, const HydState *s, doubl
     }
 
     /* critically centred four-way valve, one orifice law per metering edge:
-     * x > 0 opens P->A and B->T, x < 0 opens P->B and A->T */
-    a.q_a = d->k_valve * (xp * hyd_smooth_sqrt(p->p_supply - s->p_a, p->dp_smooth) -
-                          xn * hyd_smooth_sqrt(s->p_a - p->p_tank, p->dp_smooth));
-    a.q_b = d->k_valve * (xn * hyd_smooth_sqrt(p->p_supply - s->p_b, p->dp_smooth) -
-                          xp * hyd_smooth_sqrt(s->p_b - p->p_tank, p->dp_smooth));
+     * x > 0 opens P->A and B->T, x < 0 opens P->B and A->T (the closed edges pass nothing,
+     * so their orifice laws, half of this function's cost, are not evaluated) */
+    if (x > 0) {
+        a.q_a = d->k_valve * (xp * hyd_smooth_sqrt(p->p_supply - s->p_a, p->dp_smooth));
+        a.q_b = -(d->k_valve * (xp * hyd_smooth_sqrt(s->p_b - p->p_tank, p->dp_smooth)));
+    } else if (x < 0) {
+        a.q_a = -(d->k_valve * (xn * hyd_smooth_sqrt(s->p_a - p->p_tank, p->dp_smooth)));
+        a.q_b = d->k_valve * (xn * hyd_smooth_sqrt(p->p_supply - s->p_b, p->dp_smooth));
+    } else {
+        a.q_a = a.q_b = 0;
+    }
     q_leak = p->c_leak * (s->p_a - s->p_b);
 
     /* table: hydraulic force, friction, payload; inelastic end stops at +-stroke */
