@@ -58,9 +58,9 @@ static uint64_t digits8(uint32_t x) {
 /* Writes v at p, returns the end. Copies are of fixed size (no library calls), so it may
  * write up to HK_CSV_MAX_CHARS bytes beyond p although the text is at most 24 long. */
 static char *write_double(double v, char *p) {
-    uint64_t bits, m, n, hi, lo;
+    uint64_t bits, m, n, hi, lo, tail;
     int e, k, l, nd;
-    char d[40];   /* 17 digits, then room for the fixed-size copies */
+    char first;
     memcpy(&bits, &v, sizeof bits);
     e = (int)(bits >> 52 & 0x7ff);
     m = bits & 0xfffffffffffffULL;
@@ -88,31 +88,43 @@ static char *write_double(double v, char *p) {
         n = E16;
         k++;
     }
-    d[0] = (char)('0' + n / E16);
+    first = (char)('0' + n / E16);
     n %= E16;
     hi = digits8((uint32_t)(n / E8));
     lo = digits8((uint32_t)(n % E8));
     nd = lo ? 17 - __builtin_clzll(lo) / 8 : hi ? 9 - __builtin_clzll(hi) / 8 : 1;
     hi += ASCII_ZEROS;
     lo += ASCII_ZEROS;
-    memcpy(d + 1, &hi, 8);
-    memcpy(d + 9, &lo, 8);
-    memset(d + 17, '0', sizeof d - 17);
+    /* The 17 digits "first hi lo" go straight to p in 8-byte stores, the decimal point put in
+     * by storing the digits after it again one byte on (a copy through a buffer would load
+     * 16 bytes that narrower stores had just written, and stall). */
     if (k >= 0 && k < 17) {   /* fixed notation where %g has it: 1e-4 <= |v| < 1e17 */
-        memcpy(p, d, 17);
+        p[0] = first;
+        memcpy(p + 1, &hi, 8);
+        memcpy(p + 9, &lo, 8);
         if (nd <= k + 1) return p + k + 1;
+        if (k < 8) {   /* the point among hi's digits (k < 16 here: nd > k + 1) */
+            tail = hi >> (8 * k);
+            memcpy(p + k + 2, &tail, 8);
+            memcpy(p + 10, &lo, 8);
+        } else {
+            tail = lo >> (8 * (k - 8));
+            memcpy(p + k + 2, &tail, 8);
+        }
         p[k + 1] = '.';
-        memcpy(p + k + 2, d + k + 1, 16);
         return p + nd + 1;
     }
     if (k < 0 && k >= -4) {
         memcpy(p, "0.000000", 8);
-        memcpy(p + 1 - k, d, 17);
+        p[1 - k] = first;
+        memcpy(p + 2 - k, &hi, 8);
+        memcpy(p + 10 - k, &lo, 8);
         return p + 1 - k + nd;
     }
-    p[0] = d[0];
+    p[0] = first;
     p[1] = '.';
-    memcpy(p + 2, d + 1, 16);
+    memcpy(p + 2, &hi, 8);
+    memcpy(p + 10, &lo, 8);
     p += nd > 1 ? nd + 1 : 1;
     *p++ = 'e';
     *p++ = k < 0 ? '-' : '+';
