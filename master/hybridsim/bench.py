@@ -7,7 +7,9 @@ For each archive and step, in rounds interleaving the cases (median of the round
   master+csv  the same loop recording every output, streamed to a CSV file (its assembly too)
   csv 2 cores the same with a second core for the writer thread (where there is one)
   C floor     hk_driver: the same FMU binaries, start values and loop in C, no master
-  doStep      the FMUs' own work: fmi2DoStep alone, in the same C driver
+  doStep      fmi2DoStep alone, in the same C driver, the inputs held as the loop left them
+              (the FMUs' work without exchanges; not the loop's work where it depends on
+              the inputs, as for the rig)
   fmpy        fmpy's SSP runner (fmpy.ssp.simulation.simulate_ssp; per step, without set-up)
   Ecos        Ecos (ecospy), one thread, per step after init(0, "scenario")
 It prints us/step and the ratios master/C floor, master+csv/C floor, csv 2 cores/C floor and
