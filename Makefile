@@ -11,6 +11,7 @@ BUILD := build
 JOBS ?= 2
 
 .PHONY: all venv fmus fmus-asan kernel kernel-asan kernel-tsan ssp demo readme interfaces test test-asan fuzz bench \
+	bench-realtime \
 	plots stability clean help mingw wine
 
 all: fmus kernel ssp
@@ -24,6 +25,7 @@ help:
 	@echo "make fmus   build $(BUILD)/fmus/*.fmu      make ssp   pack $(BUILD)/ssp/*.ssp"
 	@echo "make kernel build the master's C stepping kernel and the C floor driver ($(BUILD)/kernel)"
 	@echo "make bench  the master against a C loop, fmpy and Ecos   make plots the model figures"
+	@echo "make bench-realtime  paced runs at 10 kHz, the master against the same loop in C"
 	@echo "make stability  critical delays and a stability map of the two-DOF analogue (results/stability)"
 	@echo "make clean  remove build products"
 
@@ -129,6 +131,10 @@ fuzz: fmus-asan ssp
 
 bench: fmus kernel ssp
 	$(PY) -m hybridsim.bench --ssp $(BUILD)/ssp
+
+# Paced runs at 10 kHz on coupled_mast, the master against the same loop in C (about 1 min).
+bench-realtime: fmus kernel ssp
+	$(PY) -m hybridsim.realtime_bench --ssp $(BUILD)/ssp
 
 # Figures a user would rather look at than read: weightings, seat, rig, airframe model and modes.
 plots: fmus kernel

@@ -4,6 +4,11 @@
  * own work). The master writes the plan file (hybridsim.cosim.kernel.write_plan_file).
  *
  *   hk_driver PLAN STEPS   prints "loop_us_per_step=X do_step_us_per_step=Y"
+ *   hk_driver PLAN STEPS --realtime SPIN_US
+ *                          runs the loop paced as `hybridsim run --realtime` does (each step
+ *                          ends by start + k h; sleeps to SPIN_US before a deadline, then
+ *                          spins; SPIN_US >= the step: spins the whole step) and prints
+ *                          "late_steps=N steps=M max_lateness_s=X p999_lateness_s=Y wall_s=W"
  *
  * Plan file, line by line:
  *   hybridsim-plan 1
@@ -69,6 +74,24 @@ static void *symbol(void *lib, const char *name) {
 
 static const fmi2CallbackFunctions CALLBACKS = {logger, calloc, free, NULL, NULL};
 
+static int by_value(const void *a, const void *b) {
+    const double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+/* The paced loop's lateness: how many steps ended late, the maximum, the 99.9th percentile. */
+static void report_lateness(double *late, int64_t steps, double wall_s) {
+    int64_t i, n_late = 0, rank = (int64_t)((double)steps * 0.999 + 0.999999);
+    double max = late[0];
+    for (i = 0; i < steps; i++) {
+        n_late += late[i] > 0;
+        if (late[i] > max) max = late[i];
+    }
+    qsort(late, (size_t)steps, sizeof *late, by_value);
+    printf("late_steps=%lld steps=%lld max_lateness_s=%.9f p999_lateness_s=%.9f wall_s=%.6f\n",
+           (long long)n_late, (long long)steps, max, late[(rank < 1 ? 1 : rank) - 1], wall_s);
+}
+
 static void check(int status, const char *what, const unit *u) {
     if (status > fmi2Warning) die("%s: %s failed (status %d)", u->name, what, status);
 }
@@ -79,15 +102,17 @@ int main(int argc, char **argv) {
     char line[LINE], err[512];
     size_t n_fmus = 0, n_ints = 0, n_reals = 0, i;
     int64_t *ints = NULL, steps, s;
-    double *reals = NULL, t0 = 0.0, h, loop_s, step_s;
+    double *reals = NULL, *late = NULL, t0 = 0.0, h, loop_s, step_s, spin_us = -1.0;
     int started = 0;
     hk_kernel *k;
     hk_report rp;
     int64_t start;
     FILE *f;
-    if (argc != 3) die("usage: hk_driver PLAN STEPS");
+    if (argc == 5 && strcmp(argv[3], "--realtime") == 0) spin_us = atof(argv[4]);
+    else if (argc != 3) die("usage: hk_driver PLAN STEPS [--realtime SPIN_US]");
     steps = atoll(argv[2]);
     if (steps < 1) die("STEPS must be at least 1");
+    if (argc == 5 && !(spin_us >= 0)) die("SPIN_US must be a number of microseconds >= 0");
     f = fopen(argv[1], "r");
     if (!f) die("cannot open %s", argv[1]);
     if (!fgets(line, sizeof line, f) || strncmp(line, "hybridsim-plan 1", 16) != 0)
@@ -168,21 +193,33 @@ int main(int argc, char **argv) {
     k = hk_create(fmus, n_fmus, ints, n_ints, reals, n_reals, err, sizeof err);
     if (!k) die("%s", err);
     if (hk_initialize(k, &rp) != HK_OK) die("initialisation failed (status %d)", rp.status);
-    start = hk_now_ns();
-    hk_run(k, 0, steps, 0, NULL, NULL, 0, 0, 0, NULL, &rp);
-    loop_s = (double)(hk_now_ns() - start) * 1e-9;
-    if (rp.status != HK_OK) die("the loop stopped after %lld steps (status %d)",
-                                (long long)rp.steps, rp.status);
-    start = hk_now_ns();
-    for (s = 0; s < steps; s++) {
-        double t = t0 + (double)(steps + s) * h;
-        for (i = 0; i < n_fmus; i++)
-            if (fmus[i].do_step(fmus[i].instance, t, h, fmi2True) > fmi2Warning)
-                die("%s: fmi2DoStep failed", units[i].name);
+    if (spin_us >= 0) {
+        late = malloc((size_t)steps * sizeof *late);
+        if (!late) die("no memory for %lld steps' lateness", (long long)steps);
+        start = hk_now_ns();
+        hk_run(k, 0, steps, 0, NULL, NULL, 0, start, (int64_t)(spin_us * 1e3), late, &rp);
+        loop_s = (double)(hk_now_ns() - start) * 1e-9;
+        if (rp.status != HK_OK) die("the loop stopped after %lld steps (status %d)",
+                                    (long long)rp.steps, rp.status);
+        report_lateness(late, steps, loop_s);
+        free(late);
+    } else {
+        start = hk_now_ns();
+        hk_run(k, 0, steps, 0, NULL, NULL, 0, 0, 0, NULL, &rp);
+        loop_s = (double)(hk_now_ns() - start) * 1e-9;
+        if (rp.status != HK_OK) die("the loop stopped after %lld steps (status %d)",
+                                    (long long)rp.steps, rp.status);
+        start = hk_now_ns();
+        for (s = 0; s < steps; s++) {
+            double t = t0 + (double)(steps + s) * h;
+            for (i = 0; i < n_fmus; i++)
+                if (fmus[i].do_step(fmus[i].instance, t, h, fmi2True) > fmi2Warning)
+                    die("%s: fmi2DoStep failed", units[i].name);
+        }
+        step_s = (double)(hk_now_ns() - start) * 1e-9;
+        printf("loop_us_per_step=%.4f do_step_us_per_step=%.4f\n",
+               loop_s / (double)steps * 1e6, step_s / (double)steps * 1e6);
     }
-    step_s = (double)(hk_now_ns() - start) * 1e-9;
-    printf("loop_us_per_step=%.4f do_step_us_per_step=%.4f\n", loop_s / (double)steps * 1e6,
-           step_s / (double)steps * 1e6);
     hk_free(k);
     for (i = 0; i < n_fmus; i++) {
         units[i].terminate(fmus[i].instance);

@@ -34,6 +34,7 @@ from hybridsim.ssp.reader import open_system
 from hybridsim.tempfiles import run_folder
 
 __all__ = ["Settings", "Simulation", "Observer", "Result", "RealtimeStats", "match_connections",
+           "realtime_priority", "rt_throttle_off",
            "connection_ends", "format_matches", "Matches", "run_system", "ENGINES"]
 
 ENGINES = ("kernel", "python")   # the first is the default (hybridsim.defaults.ENGINE)
@@ -462,7 +463,7 @@ class Simulation:
                 else:
                     self._advanced(obs, Chunk(0, buf.time[:1], buf.values[:1], None))
                 spin = s.pacing == "spin"
-                with _realtime_priority(s.realtime and (not spin or _rt_throttle_off())) as fifo:
+                with realtime_priority(s.realtime and (not spin or rt_throttle_off())) as fifo:
                     self.scheduling = "SCHED_FIFO" if fifo else "normal"
                     if s.realtime:   # spin the whole step, or sleep to 30 us (200 us) before
                         stepper.start_clock(s.step if spin else 30e-6 if fifo else 200e-6)
@@ -524,7 +525,7 @@ def run_system(path: str | Path, settings: Settings, search: Sequence[Path] = ()
         return sim.run(observers, keep, engine)
 
 
-def _rt_throttle_off() -> bool:
+def rt_throttle_off() -> bool:
     """Whether real-time tasks may take a whole core (sched_rt_runtime_us = -1): otherwise
     Linux stops a spinning SCHED_FIFO task for 50 ms of every second."""
     try:
@@ -534,7 +535,7 @@ def _rt_throttle_off() -> bool:
 
 
 @contextlib.contextmanager
-def _realtime_priority(wanted: bool) -> Iterator[bool]:
+def realtime_priority(wanted: bool) -> Iterator[bool]:
     """Real-time scheduling (SCHED_FIFO) for the stepping thread where allowed (root, or
     CAP_SYS_NICE): the OS then runs it before ordinary processes. Restored afterwards."""
     if not wanted or not hasattr(os, "SCHED_FIFO"):
