@@ -166,7 +166,7 @@ class KernelStepper:
         self._start_ns = self._spin_ns = 0
 
     def _fault(self, r: _Report | None = None) -> HybridsimError:
-        r = r or self._report
+        r = self._report if r is None else r
         if r.status == 2:
             ex = self.sim.algorithm.exchanges[r.group]
             return DivergenceError(r.time, ex.names[r.connection], r.value, ex.bound)

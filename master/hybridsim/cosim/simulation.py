@@ -205,9 +205,9 @@ class PythonStepper:
     def close(self) -> None:
         pass
 
-
     def chunks(self, k0: int, n: int, chunk: int, buf: "_Buffers", stop: "_StopFlag"
                ) -> Iterator[tuple[int, int, HybridsimError | None, "_Buffers"]]:
+        """Steps k0+1 .. k0+n in chunks: (steps, rows, failure or None, their buffers) each."""
         return run_chunks(self, k0, n, chunk, buf, stop)
 
 
