@@ -12,15 +12,12 @@ import tempfile
 from pathlib import Path
 from typing import NamedTuple
 
+from hybridsim.bench import DRIVER, MINIMAL
 from hybridsim.cosim import Settings, Simulation
-from hybridsim.cosim.kernel import ROOT, write_plan_file
-from hybridsim.cosim.simulation import realtime_priority, rt_throttle_off
+from hybridsim.cosim.kernel import write_plan_file
+from hybridsim.cosim.simulation import realtime_priority, spin_time, wants_fifo
 from hybridsim.defaults import PACING_MODES
 from hybridsim.ssp.reader import open_system
-
-DRIVER = ROOT / "build" / "kernel" / "hk_driver"
-RECORD = ["airframe.hub.F"]   # every archive has it
-SLEEP_SPIN = 30e-6            # s spun before a deadline when sleeping (as the master does)
 
 
 class Paced(NamedTuple):
@@ -36,7 +33,7 @@ class Paced(NamedTuple):
 def master_paced(ssp: Path, h: float, seconds: float, pacing: str) -> Paced:
     """A paced master run of `seconds`."""
     with open_system(ssp) as system, Simulation(system, Settings(
-            step=h, stop_time=seconds, realtime=True, pacing=pacing, record=RECORD)) as sim:
+            step=h, stop_time=seconds, realtime=True, pacing=pacing, record=MINIMAL)) as sim:
         r = sim.run(keep=[])
     if r.error or r.realtime is None:
         raise RuntimeError(f"{ssp.name}: the paced run failed: {r.error}")
@@ -47,12 +44,11 @@ def master_paced(ssp: Path, h: float, seconds: float, pacing: str) -> Paced:
 def floor_paced(ssp: Path, h: float, seconds: float, pacing: str, folder: Path) -> Paced:
     """hk_driver running the same plan for `seconds`, paced the same way."""
     with open_system(ssp) as system, Simulation(system, Settings(
-            step=h, stop_time=h, record=RECORD)) as sim:
+            step=h, stop_time=h, record=MINIMAL)) as sim:
         sim.run(keep=[])   # sets the run up as the master does; the plan is what it ran
         plan = write_plan_file(folder / "plan.txt", sim, [])
-        spin = h if pacing == "spin" else SLEEP_SPIN
-        fifo = pacing == "sleep" or rt_throttle_off()
-        with realtime_priority(fifo):   # the driver inherits the scheduling
+        with realtime_priority(wants_fifo(pacing)) as fifo:   # the driver inherits it
+            spin = spin_time(pacing, h, fifo)
             out = subprocess.run([str(DRIVER), str(plan), str(int(round(seconds / h))),
                                   "--realtime", f"{spin * 1e6:g}"], capture_output=True,
                                  text=True, check=True).stdout

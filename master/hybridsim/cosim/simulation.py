@@ -34,7 +34,7 @@ from hybridsim.ssp.reader import open_system
 from hybridsim.tempfiles import run_folder
 
 __all__ = ["Settings", "Simulation", "Observer", "Result", "RealtimeStats", "match_connections",
-           "realtime_priority", "rt_throttle_off",
+           "realtime_priority", "wants_fifo", "spin_time",
            "connection_ends", "format_matches", "Matches", "run_system", "ENGINES"]
 
 ENGINES = ("kernel", "python")   # the first is the default (hybridsim.defaults.ENGINE)
@@ -462,11 +462,10 @@ class Simulation:
                     error = e
                 else:
                     self._advanced(obs, Chunk(0, buf.time[:1], buf.values[:1], None))
-                spin = s.pacing == "spin"
-                with realtime_priority(s.realtime and (not spin or rt_throttle_off())) as fifo:
+                with realtime_priority(s.realtime and wants_fifo(s.pacing)) as fifo:
                     self.scheduling = "SCHED_FIFO" if fifo else "normal"
-                    if s.realtime:   # spin the whole step, or sleep to 30 us (200 us) before
-                        stepper.start_clock(s.step if spin else 30e-6 if fifo else 200e-6)
+                    if s.realtime:
+                        stepper.start_clock(spin_time(s.pacing, s.step, fifo))
                     if error is None:
                         for done, rows, error, b in stepper.chunks(0, self.n_steps, chunk, buf,
                                                                    stop):
@@ -532,6 +531,17 @@ def rt_throttle_off() -> bool:
         return Path("/proc/sys/kernel/sched_rt_runtime_us").read_text().strip() == "-1"
     except OSError:
         return False
+
+
+def wants_fifo(pacing: str) -> bool:
+    """Whether a paced run asks for SCHED_FIFO: when it sleeps, or spins with the throttle off."""
+    return pacing == "sleep" or rt_throttle_off()
+
+
+def spin_time(pacing: str, step: float, fifo: bool) -> float:
+    """How long before each deadline a paced run spins [s]: the whole step, or after a sleep
+    30 us under SCHED_FIFO, 200 us without (a normal thread wakes later)."""
+    return step if pacing == "spin" else 30e-6 if fifo else 200e-6
 
 
 @contextlib.contextmanager
