@@ -96,10 +96,13 @@ def outcome(result: "Result") -> dict[str, object]:
     }
 
 
+def _result_header(result: "Result") -> dict[str, object]:
+    return header(result.system, result.settings, result.matched, result.guids)
+
+
 def metadata(result: "Result") -> dict[str, object]:
     """Settings, versions and outcome of a run, as plain JSON-able values."""
-    return {**header(result.system, result.settings, result.matched, result.guids),
-            **outcome(result)}
+    return {**_result_header(result), **outcome(result)}
 
 
 def check_output(path: str | Path, setting: str = "output") -> Path:
@@ -133,8 +136,7 @@ class ResultWriter(Observer):
             self._paths.append(tmp)
             self._files.append(os.fdopen(fd, "wb"))
             self._head = _comment_lines(head)
-            self._files[0].write(self._head + b" " * (OUTCOME_BYTES - 1) + b"\n"
-                                 + self._names_line())
+            self._files[0].write(self._head + _outcome_block(b"") + self._names_line())
             from hybridsim.cosim.kernel import CsvFormatter, library_path
             if library_path().is_file():
                 self._format = CsvFormatter()
@@ -224,17 +226,15 @@ class ResultWriter(Observer):
     def _finish_csv(self, result: "Result") -> None:
         """Fills in the outcome lines and renames the file onto the target; where they do not
         fit, writes the header into a new file and copies the rows after it."""
-        head = _comment_lines(header(result.system, result.settings, result.matched,
-                                     result.guids))
         end = _comment_lines(outcome(result))
-        if head == self._head and len(end) <= OUTCOME_BYTES:
+        if len(end) <= OUTCOME_BYTES:
             with open(self._paths[0], "r+b") as f:
-                f.seek(len(head))
-                f.write(end[:-1] + b" " * (OUTCOME_BYTES - len(end)) + b"\n")
+                f.seek(len(self._head))
+                f.write(_outcome_block(end))
             os.replace(self._paths[0], self.path)
             return
         with atomic_path(self.path) as tmp, open(tmp, "wb") as out:
-            out.write(head + end + self._names_line())
+            out.write(self._head + end + self._names_line())
             _append(self._paths[0], out,
                     len(self._head) + OUTCOME_BYTES + len(self._names_line()))
 
@@ -263,6 +263,12 @@ class ResultWriter(Observer):
 
 def _comment_lines(items: dict[str, object]) -> bytes:
     return "".join(f"# {k}: {json.dumps(v, default=str)}\n" for k, v in items.items()).encode()
+
+
+def _outcome_block(lines: bytes) -> bytes:
+    """The outcome lines (at most OUTCOME_BYTES) as exactly OUTCOME_BYTES: the last line
+    padded with blanks (none yet: a line of blanks)."""
+    return lines[:-1] + b" " * (OUTCOME_BYTES - max(len(lines), 1)) + b"\n"
 
 
 # -- MAT-file level 5 (MATLAB's documented format), written by columns --------------------------
@@ -322,8 +328,7 @@ def _mat_cell_of_strings(out: IO[bytes], name: str, items: list[str]) -> None:
 def write_result(result: "Result", path: str | Path) -> Path:
     """Writes a Result held in memory to path (the format follows the extension)."""
     writer = ResultWriter(path)
-    writer.open(result.names, header(result.system, result.settings, result.matched,
-                                     result.guids))
+    writer.open(result.names, _result_header(result))
     try:
         writer.advanced(Chunk(result.steps, result.time, result.values, None))
     except BaseException:
