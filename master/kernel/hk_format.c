@@ -36,10 +36,11 @@ __extension__ typedef unsigned __int128 u128;
 #define E16 10000000000000000ULL
 #define E17 100000000000000000ULL
 
-/* round(m 10^s 2^e) for m < 2^53 */
+/* round(m 10^s 2^e) for m < 2^53; the shift is 8 .. 66 for every double, also with the
+ * decimal exponent one off (worked out from the table's exponents) */
 static uint64_t scaled(uint64_t m, int e, int s) {
     u128 x = (u128)m * HK_POW10[s - HK_POW10_MIN].m;
-    int shift = -(e + HK_POW10[s - HK_POW10_MIN].e);   /* 10 .. 75 for every double */
+    int shift = -(e + HK_POW10[s - HK_POW10_MIN].e);
     return ((uint64_t)(x >> (shift - 1)) + 1) >> 1;
 }
 
