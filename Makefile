@@ -68,10 +68,12 @@ $(BUILD)/kernel/CMakeCache.txt: $(STAMP)
 kernel: $(BUILD)/kernel/CMakeCache.txt
 	cmake --build $(BUILD)/kernel -j $(JOBS)
 
-# The kernel under AddressSanitizer/UBSan and under ThreadSanitizer (its pacing thread).
+# The kernel under AddressSanitizer/UBSan (with the portable CSV formatter, so that the
+# tests cover it too) and under ThreadSanitizer (its pacing thread).
 $(BUILD)/kernel-%/CMakeCache.txt: $(STAMP)
 	cmake -S master/kernel -B $(BUILD)/kernel-$* -DCMAKE_BUILD_TYPE=Debug \
 	  -DKERNEL_SANITIZE=$(if $(filter tsan,$*),thread,address$(COMMA)undefined) \
+	  -DKERNEL_PORTABLE_FORMAT=$(if $(filter tsan,$*),OFF,ON) \
 	  -DFMI_HEADERS_DIR=$$($(PY) -c "import fmpy, os; print(os.path.join(os.path.dirname(fmpy.__file__), 'c-code'))") \
 	  > /dev/null
 

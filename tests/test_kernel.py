@@ -17,7 +17,7 @@ import pytest
 from conftest import require_fmu
 from fmu_harness import FMU_DIR
 from hybridsim.cosim import Settings, run_system
-from hybridsim.cosim.kernel import format_csv
+from hybridsim.cosim.kernel import csv_digits, format_csv
 from hybridsim.cosim.simulation import Simulation
 from hybridsim.ssp.reader import open_system
 
@@ -133,11 +133,20 @@ def test_paced_divergence_and_stop_end_the_kernel_thread(monkeypatch):
                     or "HYBRIDSIM_KERNEL" not in os.environ,
                     reason="only for the sanitizer builds of the kernel (make test-asan)")
 def test_sanitizer_kernel_is_instrumented():
-    """make test-asan really runs these tests on an instrumented kernel."""
+    """make test-asan really runs these tests on an instrumented kernel, the ASan one with the
+    portable digits of the CSV formatter (so that both digit paths are tested)."""
     from hybridsim.cosim.kernel import library_path
     libs = subprocess.run(["readelf", "-d", str(library_path())], capture_output=True,
                           text=True, check=True).stdout   # NEEDED entries; ldd would load it
     assert ("libasan" in libs and "libubsan" in libs) or "libtsan" in libs
+    if "libasan" in libs:
+        assert csv_digits() == "portable"
+
+
+def test_release_kernel_formats_with_sse2_on_x86_64():
+    if "HYBRIDSIM_KERNEL" in os.environ or os.uname().machine != "x86_64":
+        pytest.skip("the SSE2 digits are built on x86-64 without HK_FORMAT_PORTABLE")
+    assert csv_digits() == "sse2"
 
 
 def test_each_fmu_file_is_extracted_once_per_run():
@@ -192,9 +201,41 @@ def test_csv_formatter_table_is_what_its_generator_prints():
 
 
 def test_csv_digit_splits_are_exact_in_their_ranges():
-    """The formatter turns 8 digits into bytes by multiply-shifts (hk_format.c, digits8):
-    a / 100 = a 10486 >> 20 for every a < 10^4, w / 10 = w 103 >> 10 for every w < 100."""
+    """The formatter's multiply-shifts (hk_format.c), each on every value of its range.
+    Portable digits8: a / 100 = a 10486 >> 20 for a < 10^4, w / 10 = w 103 >> 10 for w < 100.
+    SSE2 digits17: lane j of a group g < 10^4 gives g / 10^(3-j) as (4g D_j >> 16) S_j >> 16
+    (16-bit multiply-highs), and x / 10^4 = x 0xd1b71759 >> 45 for every x < 2^32: with
+    0xd1b71759 = (2^45 + e) / 10^4, the error x e / 2^45 stays below the 1/10^4 that
+    separates x / 10^4 from the next integer when x e < 2^45, so for e < 2^13."""
     a = np.arange(10000, dtype=np.int64)
     w = np.arange(100, dtype=np.int64)
     assert np.array_equal((a * 10486) >> 20, a // 100)
     assert np.array_equal((w * 103) >> 10, w // 10)
+    for d, s, power in ((8389, 128, 1000), (41944, 256, 100), (52429, 2048, 10),
+                        (32768, 32768, 1)):
+        assert np.array_equal((((4 * a * d) >> 16) * s) >> 16, a // power)
+    e = 0xd1b71759 * 10**4 - 2**45
+    assert 0 <= e < 2**13
+    u = np.uint64
+    tens = np.arange(1, 2**32 // 10**4 + 1, dtype=u) * u(10**4)   # where the quotient steps
+    x = np.concatenate([tens - u(1), tens, np.arange(0, 2**32, 9973, dtype=u), [u(2**32 - 1)]])
+    x = x[x < 2**32]   # x 0xd1b71759 < 2^64 here: exact in uint64
+    assert np.array_equal((x * u(0xd1b71759)) >> u(45), x // u(10**4))
+
+
+def test_csv_formatter_writes_integers_digit_for_digit():
+    """Integers up to 10^17 that are doubles have known digits: random ones below 2^53, and
+    every value of a 4-digit group in the first three of the formatter's four group
+    positions (digits 2-5, 6-9, 10-13 of 17), every even one in the last (14-17; an odd one
+    there is not an integer double)."""
+    rng = np.random.default_rng(2)
+    g = np.arange(10000, dtype=np.int64)
+    ints = np.concatenate([rng.integers(1, 2**53, size=50000, dtype=np.int64),
+                           10**16 + g * 10**12, 10**16 + g * 10**8, 2 * 10**15 + g * 10**3,
+                           10**16 + 2 * g[:5000]])
+    values = ints.astype(np.float64)
+    assert all(int(v) == i for v, i in zip(values.tolist(), ints.tolist()))   # exact doubles
+    text = format_csv(np.zeros(len(values)), values.reshape(-1, 1)).decode()
+    got = [line.split(",")[1] for line in text.splitlines()]
+    bad = [(str(i), t) for i, t in zip(ints.tolist(), got) if str(i) != t]
+    assert not bad, bad[:5]

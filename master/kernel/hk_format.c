@@ -1,5 +1,5 @@
 /* CSV rows for the result writer: 17 significant digits per value, which is enough for any
- * double to read back exactly, in integer arithmetic (about a thirtieth of the cost of
+ * double to read back exactly, in integer arithmetic (about a twentieth of the cost of
  * printf("%.17g")).
  *
  * Why it is exact: v = m 2^e (m < 2^53). With 10^k <= v < 10^(k+1) and s = 16 - k, the table
@@ -17,6 +17,13 @@
 #include <string.h>
 
 #include "hk_pow10.h"
+
+/* SSE2 (every x86-64) turns the digits into bytes in 16-bit lanes; elsewhere, or built with
+ * HK_FORMAT_PORTABLE (as the sanitizer build is, so that the tests run both), 64-bit words. */
+#if defined(__SSE2__) && defined(__x86_64__) && !defined(HK_FORMAT_PORTABLE)
+#include <emmintrin.h>
+#define HK_FORMAT_SSE2 1
+#endif
 
 static const char PAIRS[201] =
     "00010203040506070809101112131415161718192021222324252627282930313233343536373839"
@@ -44,6 +51,43 @@ static uint64_t scaled(uint64_t m, int e, int s) {
     return ((uint64_t)(x >> (shift - 1)) + 1) >> 1;
 }
 
+/* n < 10^17 as its first digit (returned), its other 16 digits (ASCII, the most significant
+ * in the lowest byte of hi, then lo) and nd, the digits up to the last that is not 0. */
+#ifdef HK_FORMAT_SSE2
+/* Four groups of 4 digits, each repeated in four 16-bit lanes; lane j of a group g gets
+ * q_j = g / 10^(3-j) as (4g D_j >> 16) S_j >> 16, S_j a power of two, so in all
+ * g D_j >> (30 - log2 S_j) with D_j = 2^k / 10^(3-j) rounded up, exact for g < 10^4 (the
+ * test suite checks every g), and the digit is q_j less 10 q_(j-1). The groups come from
+ * x / 10^4 = x 0xd1b71759 >> 45, exact for x < 2^32 (worked out in the tests). */
+static int digits17(uint64_t n, uint64_t *hi, uint64_t *lo, int *nd) {
+    const __m128i inv = _mm_set1_epi32((int)0xd1b71759u), tenk = _mm_set1_epi32(10000);
+    const __m128i div = _mm_setr_epi16(8389, (short)41944, (short)52429, (short)32768,
+                                       8389, (short)41944, (short)52429, (short)32768);
+    const __m128i rest = _mm_setr_epi16(128, 256, 2048, (short)32768,
+                                        128, 256, 2048, (short)32768);
+    uint64_t h = n / E8;   /* the first digit and the next 8 in lane 0, the last 8 in lane 1 */
+    __m128i x = _mm_set_epi64x((long long)(n - h * E8), (long long)h);
+    __m128i q = _mm_srli_epi64(_mm_mul_epu32(x, inv), 45);
+    __m128i r = _mm_sub_epi32(x, _mm_mul_epu32(q, tenk));
+    __m128i q2 = _mm_srli_epi64(_mm_mul_epu32(q, inv), 45);   /* lane 0: the first digit */
+    __m128i a = _mm_unpacklo_epi64(_mm_sub_epi32(q, _mm_mul_epu32(q2, tenk)), r);
+    __m128i b = _mm_unpackhi_epi64(q, r);
+    unsigned nonzero;
+    a = _mm_shufflehi_epi16(_mm_shufflelo_epi16(_mm_slli_epi16(a, 2), 0), 0);
+    b = _mm_shufflehi_epi16(_mm_shufflelo_epi16(_mm_slli_epi16(b, 2), 0), 0);
+    a = _mm_mulhi_epu16(_mm_mulhi_epu16(a, div), rest);
+    b = _mm_mulhi_epu16(_mm_mulhi_epu16(b, div), rest);
+    a = _mm_sub_epi16(a, _mm_slli_epi64(_mm_mullo_epi16(a, _mm_set1_epi16(10)), 16));
+    b = _mm_sub_epi16(b, _mm_slli_epi64(_mm_mullo_epi16(b, _mm_set1_epi16(10)), 16));
+    a = _mm_packus_epi16(a, b);
+    nonzero = ~(unsigned)_mm_movemask_epi8(_mm_cmpeq_epi8(a, _mm_setzero_si128())) & 0xffffu;
+    *nd = nonzero ? 33 - __builtin_clz(nonzero) : 1;
+    a = _mm_add_epi8(a, _mm_set1_epi8('0'));
+    *hi = (uint64_t)_mm_cvtsi128_si64(a);
+    *lo = (uint64_t)_mm_cvtsi128_si64(_mm_unpackhi_epi64(a, a));
+    return _mm_cvtsi128_si32(q2);
+}
+#else
 /* x < 10^8 as 8 digit values, one a byte, the first in the lowest byte: two halves of 4
  * digits in the 32-bit lanes, then pairs in 16-bit, then digits in 8-bit lanes, each split by
  * a multiply-shift that is exact in its range (a / 100 = a 10486 >> 20 for a < 10^4,
@@ -55,6 +99,17 @@ static uint64_t digits8(uint32_t x) {
     uint64_t t = (w * 103u >> 10) & 0x000f000f000f000fULL;
     return t | (w - t * 10u) << 8;
 }
+
+static int digits17(uint64_t n, uint64_t *hi, uint64_t *lo, int *nd) {
+    uint64_t rest = n % E16;
+    *hi = digits8((uint32_t)(rest / E8));
+    *lo = digits8((uint32_t)(rest % E8));
+    *nd = *lo ? 17 - __builtin_clzll(*lo) / 8 : *hi ? 9 - __builtin_clzll(*hi) / 8 : 1;
+    *hi += ASCII_ZEROS;
+    *lo += ASCII_ZEROS;
+    return (int)(n / E16);
+}
+#endif
 
 /* Writes v at p, returns the end. Copies are of fixed size (no library calls), so it may
  * write up to HK_CSV_MAX_CHARS bytes beyond p although the text is at most 24 long. */
@@ -89,13 +144,7 @@ static char *write_double(double v, char *p) {
         n = E16;
         k++;
     }
-    first = (char)('0' + n / E16);
-    n %= E16;
-    hi = digits8((uint32_t)(n / E8));
-    lo = digits8((uint32_t)(n % E8));
-    nd = lo ? 17 - __builtin_clzll(lo) / 8 : hi ? 9 - __builtin_clzll(hi) / 8 : 1;
-    hi += ASCII_ZEROS;
-    lo += ASCII_ZEROS;
+    first = (char)('0' + digits17(n, &hi, &lo, &nd));
     /* The 17 digits "first hi lo" go straight to p in 8-byte stores, the decimal point put in
      * by storing the digits after it again one byte on (a copy through a buffer would load
      * 16 bytes that narrower stores had just written, and stall). */
@@ -154,4 +203,12 @@ size_t hk_format_csv(const double *time, const double *values, size_t rows, size
         }
     }
     return (size_t)(p - out);
+}
+
+const char *hk_csv_digits(void) {
+#ifdef HK_FORMAT_SSE2
+    return "sse2";
+#else
+    return "portable";
+#endif
 }

@@ -109,6 +109,8 @@ int64_t hk_now_ns(void);
 size_t hk_csv_capacity(size_t rows, size_t columns);
 size_t hk_format_csv(const double *time, const double *values, size_t rows, size_t columns,
                      char *out, size_t cap);
+/* How this build turns digits into text: "sse2" or "portable" (64-bit words). */
+const char *hk_csv_digits(void);
 
 #ifdef __cplusplus
 }

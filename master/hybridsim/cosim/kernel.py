@@ -24,8 +24,7 @@ if TYPE_CHECKING:
     from hybridsim.cosim.simulation import Simulation, _Buffers, _StopFlag
 
 __all__ = ["KernelStepper", "build_plan", "write_plan_file", "format_csv", "CsvFormatter",
-           "library_path",
-           "PLAN_VERSION"]
+           "csv_digits", "library_path", "PLAN_VERSION"]
 
 PLAN_VERSION = 1
 ROOT = Path(__file__).resolve().parents[3]
@@ -87,6 +86,7 @@ def _library() -> ctypes.CDLL:
     lib.hk_csv_capacity.argtypes = [c_size_t, c_size_t]
     lib.hk_format_csv.restype = c_size_t
     lib.hk_format_csv.argtypes = [_D, _D, c_size_t, c_size_t, c_char_p, c_size_t]
+    lib.hk_csv_digits.restype = c_char_p
     return lib
 
 
@@ -251,6 +251,11 @@ class CsvFormatter:
         n = self._lib.hk_format_csv(time.ctypes.data_as(_D), values.ctypes.data_as(_D), rows,
                                     cols, self._buf.ctypes.data_as(c_char_p), cap)
         return memoryview(self._buf)[:n]
+
+
+def csv_digits() -> str:
+    """How the loaded kernel turns digits into text: 'sse2' or 'portable'."""
+    return _library().hk_csv_digits().decode()
 
 
 def format_csv(time: np.ndarray, values: np.ndarray) -> bytes:
