@@ -4,6 +4,7 @@ run diverges; its CSV formatter reads back exactly."""
 from __future__ import annotations
 
 import importlib.util
+import math
 import os
 import signal
 import struct
@@ -198,6 +199,14 @@ def test_csv_formatter_table_is_what_its_generator_prints():
         exact = Fraction(10) ** s
         assert 2**63 <= m < 2**64
         assert abs(Fraction(m) * Fraction(2) ** e - exact) <= Fraction(2) ** e / 2
+    shifts = set()   # hk_format.c, scaled(): m normalised to [2^63, 2^64), v = m 2^(l - 63)
+    for l in range(-1074, 1024):   # floor(log2 v) of every double
+        k = (l * 78913) >> 18 if l >= 0 else -((-l * 78913 + 262143) >> 18)
+        assert k in (math.floor(l * math.log10(2)), math.floor(l * math.log10(2)) - 1)
+        for s in (15 - k, 16 - k, 17 - k):   # the estimate and its corrections
+            shifts.add(-(l - 63 + mod.significand(s)[1]) - 64)
+    assert min(shifts) >= 1 and max(shifts) <= 64   # the shift of the high half is valid
+    assert (min(shifts), max(shifts)) == (3, 13)
 
 
 def test_csv_digit_splits_are_exact_in_their_ranges():

@@ -3,8 +3,10 @@ archive at 0.1 ms and 1 ms, in one run, on one core (the machine is shared: rati
 run are what to compare, absolute times are noisy).
 
 For each archive and step, in rounds interleaving the cases (median of the rounds):
-  master      `hybridsim run` loop (C kernel), one variable recorded in memory
-  master+csv  the same loop recording every output, streamed to a CSV file (its assembly too)
+  master      `hybridsim run` loop (C kernel), one variable recorded in memory: the run's
+              wall time, which starts after the FMUs' instantiation and start values
+  master+csv  the same loop recording every output, streamed to a CSV file: from the same
+              start to the renamed file (the file's creation, header and outcome too)
   csv 2 cores the same with a second core for the writer thread (where there is one)
   C floor     hk_driver: the same FMU binaries, start values and loop in C, no master
   doStep      fmi2DoStep alone, in the same C driver, the inputs held as the loop left them
@@ -28,10 +30,12 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Sequence
 
 from hybridsim import ecos, paper
 from hybridsim.cosim import Settings, Simulation
 from hybridsim.cosim.kernel import ROOT, write_plan_file
+from hybridsim.cosim.observers import Observer
 from hybridsim.cosim.results import ResultWriter
 from hybridsim.errors import DivergenceError, FMUCallError, HybridsimError
 from hybridsim.ssp.reader import open_system
@@ -49,15 +53,25 @@ class Stopped(Exception):
         self.steps, self.error = steps, error
 
 
+class _Started(Observer):
+    """When a run's wall time starts (after the FMUs' instantiation and start values, which
+    no other column times either)."""
+    at = math.nan
+
+    def started(self, sim: Simulation, names: Sequence[str]) -> None:
+        self.at = time.perf_counter()
+
+
 def _csv_run(system: object, h: float, steps: int, folder: Path,
              parameters: dict[str, object]) -> float:
-    """us/step of a run recording every output to CSV, from start to renamed file."""
+    """us/step of a run recording every output to CSV, from the start of its wall time to
+    the renamed file."""
     with Simulation(system, Settings(step=h, stop_time=steps * h,   # type: ignore[arg-type]
                                      parameters=parameters)) as sim:
         (folder / "all.csv").unlink(missing_ok=True)   # not the run's work
-        t = time.perf_counter()
-        sim.run([ResultWriter(folder / "all.csv")], keep=[])
-        return (time.perf_counter() - t) / steps * 1e6
+        start = _Started()   # the writer's started() comes after it, so it is timed
+        sim.run([start, ResultWriter(folder / "all.csv")], keep=[])
+        return (time.perf_counter() - start.at) / steps * 1e6
 
 
 def _master(ssp: Path, h: float, steps: int, folder: Path,
@@ -150,6 +164,8 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m hybridsim.bench", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--ssp", default="build/ssp", help="folder of packed .ssp archives")
+    p.add_argument("--archives", nargs="+", choices=ARCHIVES, default=list(ARCHIVES),
+                   metavar="NAME", help=f"archives to measure (default all: {', '.join(ARCHIVES)})")
     p.add_argument("--steps", type=float, nargs="+", default=[1e-4, 1e-3],
                    help="communication steps to measure, in s (default 1e-4 1e-3)")
     p.add_argument("--count", type=int, default=10000, help="steps per run (default 10000)")
@@ -172,7 +188,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'archive':17} {'h [s]':>6}{head}  {'master/C':>8} {'csv/C':>6} {'csv2/C':>6} "
           f"{'Ecos/master':>11}")
     with tempfile.TemporaryDirectory(prefix="hybridsim_bench_") as tmp:
-        for name in ARCHIVES:
+        for name in args.archives:
             ssp = Path(args.ssp) / f"{name}.ssp"
             if not ssp.exists():
                 p.error(f"{ssp} not found: run 'make ssp'")

@@ -2,14 +2,14 @@
  * double to read back exactly, in integer arithmetic (about a twentieth of the cost of
  * printf("%.17g")).
  *
- * Why it is exact: v = m 2^e (m < 2^53). With 10^k <= v < 10^(k+1) and s = 16 - k, the table
- * (hk_pow10.h) holds 10^s = P 2^b (1 + eta), 2^63 <= P < 2^64, |eta| <= 2^-64. The product
- * m P is exact in 128 bits, so N = round(m P 2^(e+b)) is within 0.5 + 1e17 2^-64 = 0.5055 of
- * v 10^s, and D = N 10^-s within 0.5055 10^(k-16) <= 5.06e-17 v of v: less than half a unit
- * in the last place of v (more than 2^-54 v = 5.55e-17 v; for subnormals the unit is larger
- * still), so a correctly rounded reader returns v. The digits need not be those of
- * printf("%.17g") (they may differ in the last digit where v 10^s is within 0.006 of a
- * half); the test suite checks the round trip on random bit patterns. */
+ * Why it is exact: v = m 2^e (m < 2^64, at most 53 bits set). With 10^k <= v < 10^(k+1) and
+ * s = 16 - k, the table (hk_pow10.h) holds 10^s = P 2^b (1 + eta), 2^63 <= P < 2^64,
+ * |eta| <= 2^-64. The product m P is exact in 128 bits, so N = round(m P 2^(e+b)) is within
+ * 0.5 + 1e17 2^-64 = 0.5055 of v 10^s, and D = N 10^-s within 0.5055 10^(k-16) <= 5.06e-17 v
+ * of v: less than half a unit in the last place of v (more than 2^-54 v = 5.55e-17 v; for
+ * subnormals the unit is larger still), so a correctly rounded reader returns v. The digits
+ * need not be those of printf("%.17g") (they may differ in the last digit where v 10^s is
+ * within 0.006 of a half); the test suite checks the round trip on random bit patterns. */
 #include "hk_kernel.h"
 
 #include <stdint.h>
@@ -43,12 +43,13 @@ __extension__ typedef unsigned __int128 u128;
 #define E16 10000000000000000ULL
 #define E17 100000000000000000ULL
 
-/* round(m 10^s 2^e) for m < 2^53; the shift is 8 .. 66 for every double, also with the
- * decimal exponent one off (worked out from the table's exponents) */
+/* round(m 10^s 2^e) for 2^63 <= m < 2^64. Only the product's high half is needed: it is
+ * shifted right by 3 .. 13 for every double, also with the decimal exponent one off
+ * (worked out from the table's exponents; tested), and the floor of a shift is the same
+ * with the low half dropped first. */
 static uint64_t scaled(uint64_t m, int e, int s) {
-    u128 x = (u128)m * HK_POW10[s - HK_POW10_MIN].m;
-    int shift = -(e + HK_POW10[s - HK_POW10_MIN].e);
-    return ((uint64_t)(x >> (shift - 1)) + 1) >> 1;
+    uint64_t top = (uint64_t)((u128)m * HK_POW10[s - HK_POW10_MIN].m >> 64);
+    return ((top >> (-(e + HK_POW10[s - HK_POW10_MIN].e) - 65)) + 1) >> 1;
 }
 
 /* n < 10^17 as its first digit (returned), its other 16 digits (ASCII, the most significant
@@ -126,16 +127,15 @@ static char *write_double(double v, char *p) {
         *p++ = '0';
         return p;
     }
-    if (e) {
-        m |= 1ULL << 52;
-        e -= 1075;
-        l = 52;
+    if (e) {   /* v = m 2^e with m normalised to 2^63 <= m < 2^64 */
+        m = (m | 1ULL << 52) << 11;
+        e -= 1086;
     } else {   /* subnormal */
-        e = -1074;
-        for (l = 51; !(m >> l); l--) {
-        }
+        l = __builtin_clzll(m);
+        m <<= l;
+        e = -1074 - l;
     }
-    l += e;   /* floor(log2 v) */
+    l = e + 63;   /* floor(log2 v) */
     k = l >= 0 ? (l * 78913) >> 18 : -((-l * 78913 + 262143) >> 18);   /* ~ floor(log10 v) */
     n = scaled(m, e, 16 - k);
     if (n >= E17) n = scaled(m, e, 16 - ++k);
