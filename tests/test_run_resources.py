@@ -53,13 +53,26 @@ def read_csv(path: Path) -> tuple[dict, list[str], np.ndarray]:
     return meta, rows[0].split(","), np.loadtxt(rows[1:], delimiter=",", ndmin=2)
 
 
-def test_streamed_files_hold_exactly_what_was_recorded(tmp_path):
+@pytest.fixture(params=["writer thread", "one core"])
+def cores(request, monkeypatch):
+    """The writer on a thread of its own (a second core), or writing as chunks come."""
+    import hybridsim.cosim.results as results
+    monkeypatch.setattr(results, "_cores", lambda: 2 if request.param == "writer thread" else 1)
+    return request.param
+
+
+def test_streamed_files_hold_exactly_what_was_recorded(tmp_path, cores):
     """A run long enough for several chunks (4096 steps each), written as CSV, npz and mat by
-    the streaming writer while it runs, equals the run kept in memory bit for bit."""
+    the streaming writer while it runs (on its thread, or on one core as chunks come),
+    equals the run kept in memory bit for bit."""
+    import threading
     from scipy.io import loadmat
+    threads = threading.active_count()
     writers = [ResultWriter(tmp_path / f"r{s}") for s in (".csv", ".npz", ".mat")]
     r = run_system(COUPLED, Settings(step=1e-4, stop_time=1.0, record_every=3), SEARCH,
                    observers=writers)
+    assert all((w._thread is None) == (cores == "one core") for w in writers)
+    assert threading.active_count() == threads   # the writer threads have ended
     assert r.error is None and r.values.shape == (3334, 50)
     meta, header, csv = read_csv(tmp_path / "r.csv")
     assert header == ["time"] + r.names and meta["completed"] is True

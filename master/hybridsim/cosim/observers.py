@@ -121,7 +121,7 @@ class RealtimeMonitor(Observer):
         self._late += int(np.count_nonzero(x > 0))
         self._max = max(self._max, float(x.max()))
         self._sum += float(x.sum())
-        self._sum2 += float(np.dot(x, x))
+        self._sum2 += float(np.square(x).sum())   # not np.dot: BLAS may wake its threads
 
     def _percentile(self, q: float) -> float:
         rank = int(math.ceil(q * self._n))

@@ -110,10 +110,18 @@ def check_output(path: str | Path, setting: str = "output") -> Path:
     return check_target(path, setting, FORMATS)
 
 
+def _cores() -> int:
+    """The cores this thread may run on."""
+    affinity = getattr(os, "sched_getaffinity", None)
+    return len(affinity(0)) if affinity else os.cpu_count() or 1
+
+
 class ResultWriter(Observer):
-    """Streams the recorded rows of a run to `path` (.csv, .npz or .mat). Formatting and
-    writing run in a thread of their own (the C formatter and the kernel both release the
-    GIL), so on two cores they overlap with the stepping; at most QUEUE chunks wait."""
+    """Streams the recorded rows of a run to `path` (.csv, .npz or .mat). Where the run may
+    use a second core, formatting and writing run in a thread of their own (the C formatter
+    and the kernel both release the GIL), overlapping the stepping, at most QUEUE chunks
+    waiting; on one core each chunk is written as it comes (a thread would only add the
+    chunk's copy and the switches: 4 % of a two_dof_analogue step)."""
     QUEUE = 4
 
     def __init__(self, path: str | Path) -> None:
@@ -146,10 +154,13 @@ class ResultWriter(Observer):
                                         dir=self.path.parent)
             self._paths.append(Path(part))
             self._files.append(os.fdopen(fd, "wb"))
-        self._queue: queue.Queue = queue.Queue(self.QUEUE)
         self._failure: BaseException | None = None
-        self._thread = threading.Thread(target=self._work, name="hybridsim-writer", daemon=True)
-        self._thread.start()
+        self._thread: threading.Thread | None = None
+        if _cores() > 1:
+            self._queue: queue.Queue = queue.Queue(self.QUEUE)
+            self._thread = threading.Thread(target=self._work, name="hybridsim-writer",
+                                            daemon=True)
+            self._thread.start()
 
     def _work(self) -> None:
         while (item := self._queue.get()) is not None:
@@ -160,7 +171,7 @@ class ResultWriter(Observer):
                     self._failure = e
 
     def _join(self) -> None:
-        if self._thread.is_alive():
+        if self._thread is not None and self._thread.is_alive():
             self._queue.put(None)
             self._thread.join()
         if self._failure is not None:
@@ -173,7 +184,10 @@ class ResultWriter(Observer):
         if not n:
             return
         self.rows += n
-        self._queue.put((chunk.time.copy(), chunk.values.copy()))
+        if self._thread is None:
+            self._write(chunk.time, chunk.values)
+        else:
+            self._queue.put((chunk.time.copy(), chunk.values.copy()))
 
     def _write(self, time: np.ndarray, values: np.ndarray) -> None:
         if self.format == ".csv":
