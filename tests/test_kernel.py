@@ -18,7 +18,7 @@ import pytest
 from conftest import require_fmu
 from fmu_harness import FMU_DIR
 from hybridsim.cosim import Settings, run_system
-from hybridsim.cosim.kernel import csv_digits, format_csv
+from hybridsim.cosim.kernel import csv_widest, format_csv
 from hybridsim.cosim.simulation import Simulation
 from hybridsim.ssp.reader import open_system
 
@@ -134,20 +134,32 @@ def test_paced_divergence_and_stop_end_the_kernel_thread(monkeypatch):
                     or "HYBRIDSIM_KERNEL" not in os.environ,
                     reason="only for the sanitizer builds of the kernel (make test-asan)")
 def test_sanitizer_kernel_is_instrumented():
-    """make test-asan really runs these tests on an instrumented kernel, the ASan one with the
-    portable digits of the CSV formatter (so that both digit paths are tested)."""
+    """make test-asan really runs these tests on an instrumented kernel, the TSan one with the
+    portable CSV formatter (so that the formatter's tests run every way)."""
     from hybridsim.cosim.kernel import library_path
     libs = subprocess.run(["readelf", "-d", str(library_path())], capture_output=True,
                           text=True, check=True).stdout   # NEEDED entries; ldd would load it
     assert ("libasan" in libs and "libubsan" in libs) or "libtsan" in libs
-    if "libasan" in libs:
-        assert csv_digits() == "portable"
+    if "libtsan" in libs:
+        assert csv_widest() == "portable"
 
 
-def test_release_kernel_formats_with_sse2_on_x86_64():
+def _cpu_flags() -> set[str]:
+    info = Path("/proc/cpuinfo")
+    lines = info.read_text().splitlines() if info.exists() else []
+    return set(next((ln.split(":", 1)[1].split() for ln in lines if ln.startswith("flags")), []))
+
+
+def test_release_kernel_formats_with_the_widest_vectors_there_are():
     if "HYBRIDSIM_KERNEL" in os.environ or os.uname().machine != "x86_64":
-        pytest.skip("the SSE2 digits are built on x86-64 without HK_FORMAT_PORTABLE")
-    assert csv_digits() == "sse2"
+        pytest.skip("SSE2 and AVX-512 are built on x86-64 without HK_FORMAT_PORTABLE")
+    avx512 = {"avx512f", "avx512bw", "avx512dq"} <= _cpu_flags()
+    assert csv_widest() == ("avx512" if avx512 else "sse2")
+
+
+# the formatter one value at a time (SSE2 on x86-64, else the portable words) and its widest
+# way (eight values at a time with AVX-512 where the processor has it)
+WAYS = pytest.mark.parametrize("widest", ["sse2", None], ids=["one at a time", "widest"])
 
 
 def test_each_fmu_file_is_extracted_once_per_run():
@@ -158,7 +170,8 @@ def test_each_fmu_file_is_extracted_once_per_run():
             assert all(f.parent == sim._folder.path for f in folders)
 
 
-def test_csv_formatter_reads_back_exactly():
+@WAYS
+def test_csv_formatter_reads_back_exactly(widest):
     """Random bit patterns (every exponent, also subnormals, NaN, inf), signal-like values, a
     time column, and the edges of the decimal exponent and of the digit count: every power of
     ten that is a double and its neighbours, the ends of the range, and the notation's
@@ -175,7 +188,7 @@ def test_csv_formatter_reads_back_exactly():
                              np.nextafter(powers, 0), np.nextafter(powers, np.inf), -powers,
                              edges])
     rows = values.reshape(-1, 1)
-    text = format_csv(np.zeros(len(values)), rows).decode()
+    text = format_csv(np.zeros(len(values)), rows, widest).decode()
     back = np.array([float(line.split(",")[1]) for line in text.splitlines()])
     same = (back.view(np.uint64) == values.view(np.uint64)) | (np.isnan(back) & np.isnan(values))
     bad = values[~same]
@@ -232,7 +245,8 @@ def test_csv_digit_splits_are_exact_in_their_ranges():
     assert np.array_equal((x * u(0xd1b71759)) >> u(45), x // u(10**4))
 
 
-def test_csv_formatter_writes_integers_digit_for_digit():
+@WAYS
+def test_csv_formatter_writes_integers_digit_for_digit(widest):
     """Integers up to 10^17 that are doubles have known digits: random ones below 2^53, and
     every value of a 4-digit group in the first three of the formatter's four group
     positions (digits 2-5, 6-9, 10-13 of 17), every even one in the last (14-17; an odd one
@@ -244,7 +258,26 @@ def test_csv_formatter_writes_integers_digit_for_digit():
                            10**16 + 2 * g[:5000]])
     values = ints.astype(np.float64)
     assert all(int(v) == i for v, i in zip(values.tolist(), ints.tolist()))   # exact doubles
-    text = format_csv(np.zeros(len(values)), values.reshape(-1, 1)).decode()
+    text = format_csv(np.zeros(len(values)), values.reshape(-1, 1), widest).decode()
     got = [line.split(",")[1] for line in text.splitlines()]
     bad = [(str(i), t) for i, t in zip(ints.tolist(), got) if str(i) != t]
     assert not bad, bad[:5]
+
+
+@pytest.mark.parametrize("columns", [1, 7, 8, 9, 23, 64, 65, 130])
+def test_csv_formatter_eight_at_a_time_writes_the_same_text(columns):
+    """AVX-512 takes eight values at a time, 64 before it writes them, across row ends; its
+    text must be the one-at-a-time text byte for byte: random bit patterns, zeros of both
+    signs, integers, signal-like values, in tables of odd shapes."""
+    if csv_widest() != "avx512":
+        pytest.skip("this kernel or processor formats one value at a time only")
+    rng = np.random.default_rng(columns)
+    rows = 301
+    bits = rng.integers(0, 2**64, size=(rows, columns), dtype=np.uint64).view(np.float64)
+    signal = rng.standard_normal((rows, columns)) * 10.0 ** rng.integers(-6, 6, (rows, columns))
+    signal[rng.random((rows, columns)) < 0.1] = 0.0
+    signal[rng.random((rows, columns)) < 0.05] = -0.0
+    ints = rng.integers(-10**6, 10**6, (rows, columns)).astype(np.float64)
+    time = np.arange(rows) * 1e-4
+    for values in (bits, signal, ints):
+        assert format_csv(time, values) == format_csv(time, values, "sse2")

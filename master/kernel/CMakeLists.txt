@@ -28,9 +28,9 @@ if(KERNEL_SANITIZE)
   add_link_options(-fsanitize=${KERNEL_SANITIZE})
 endif()
 
-# KERNEL_PORTABLE_FORMAT: the CSV formatter without SSE2, as on other processors (the
-# address-sanitizer build has it, so that the kernel's tests run both).
-option(KERNEL_PORTABLE_FORMAT "CSV digits in 64-bit words instead of SSE2" OFF)
+# KERNEL_PORTABLE_FORMAT: the CSV formatter without SSE2 and AVX-512, as on other processors
+# (the ThreadSanitizer build has it, so that the formatter's tests run that way too).
+option(KERNEL_PORTABLE_FORMAT "CSV digits in 64-bit words, no SSE2 or AVX-512" OFF)
 
 find_package(Threads REQUIRED)
 add_library(hybridsim_kernel SHARED hk_kernel.c hk_format.c hk_pacer.c hk_kernel.h hk_pow10.h)

@@ -18,11 +18,16 @@
 
 #include "hk_pow10.h"
 
-/* SSE2 (every x86-64) turns the digits into bytes in 16-bit lanes; elsewhere, or built with
- * HK_FORMAT_PORTABLE (as the sanitizer build is, so that the tests run both), 64-bit words. */
+/* Three ways to the same text: on x86-64 one value at a time with SSE2 (which every x86-64
+ * has) or, where the processor has AVX-512, eight at a time; elsewhere, or built with
+ * HK_FORMAT_PORTABLE (as the sanitizer build is, so that the tests run it too), one value
+ * in 64-bit words. hk_format_csv takes the widest the processor has, up to `widest`. */
 #if defined(__SSE2__) && defined(__x86_64__) && !defined(HK_FORMAT_PORTABLE)
-#include <emmintrin.h>
+#include <immintrin.h>
 #define HK_FORMAT_SSE2 1
+#if defined(__GNUC__)
+#define HK_FORMAT_AVX512 1
+#endif
 #endif
 
 static const char PAIRS[201] =
@@ -112,42 +117,16 @@ static int digits17(uint64_t n, uint64_t *hi, uint64_t *lo, int *nd) {
 }
 #endif
 
-/* Writes v at p, returns the end. Copies are of fixed size (no library calls), so it may
- * write up to HK_CSV_MAX_CHARS bytes beyond p although the text is at most 24 long. */
-static char *write_double(double v, char *p) {
-    uint64_t bits, m, n, hi, lo, tail;
-    int e, k, l, nd;
-    char first;
-    memcpy(&bits, &v, sizeof bits);
-    e = (int)(bits >> 52 & 0x7ff);
-    m = bits & 0xfffffffffffffULL;
-    if (e == 0x7ff) return p + snprintf(p, HK_CSV_MAX_CHARS, "%.17g", v);   /* inf, nan */
-    if (bits >> 63) *p++ = '-';
-    if (e == 0 && m == 0) {   /* common in results (signals at rest) */
-        *p++ = '0';
-        return p;
-    }
-    if (e) {   /* v = m 2^e with m normalised to 2^63 <= m < 2^64 */
-        m = (m | 1ULL << 52) << 11;
-        e -= 1086;
-    } else {   /* subnormal */
-        l = __builtin_clzll(m);
-        m <<= l;
-        e = -1074 - l;
-    }
-    l = e + 63;   /* floor(log2 v) */
-    k = l >= 0 ? (l * 78913) >> 18 : -((-l * 78913 + 262143) >> 18);   /* ~ floor(log10 v) */
-    n = scaled(m, e, 16 - k);
-    if (n >= E17) n = scaled(m, e, 16 - ++k);
-    else if (n < E16) n = scaled(m, e, 16 - --k);
-    if (n >= E17) {   /* rounded up to 10^17 */
-        n = E16;
-        k++;
-    }
-    first = (char)('0' + digits17(n, &hi, &lo, &nd));
-    /* The 17 digits "first hi lo" go straight to p in 8-byte stores, the decimal point put in
-     * by storing the digits after it again one byte on (a copy through a buffer would load
-     * 16 bytes that narrower stores had just written, and stall). */
+/* The text of a value from its parts: the sign, decimal exponent k, first digit, the 16
+ * after it (ASCII in hi, then lo) and nd, the digits up to the last that is not 0. The 17
+ * digits go straight to p in 8-byte stores, the decimal point put in by storing the digits
+ * after it again one byte on (a copy through a buffer would load 16 bytes that narrower
+ * stores had just written, and stall). */
+static inline char *emit(int negative, char first, uint64_t hi, uint64_t lo, int k, int nd,
+                         char *p) {
+    uint64_t tail;
+    *p = '-';
+    p += negative;
     if (k >= 0 && k < 17) {   /* fixed notation where %g has it: 1e-4 <= |v| < 1e17 */
         p[0] = first;
         memcpy(p + 1, &hi, 8);
@@ -187,15 +166,223 @@ static char *write_double(double v, char *p) {
     return p + 2;
 }
 
+/* Writes v at p, returns the end. Copies are of fixed size (no library calls), so it may
+ * write up to HK_CSV_MAX_CHARS bytes beyond p although the text is at most 24 long. */
+static char *write_double(double v, char *p) {
+    uint64_t bits, m, n, hi, lo;
+    int e, k, l, nd;
+    char first;
+    memcpy(&bits, &v, sizeof bits);
+    e = (int)(bits >> 52 & 0x7ff);
+    m = bits & 0xfffffffffffffULL;
+    if (e == 0x7ff) return p + snprintf(p, HK_CSV_MAX_CHARS, "%.17g", v);   /* inf, nan */
+    if (e == 0 && m == 0) {   /* common in results (signals at rest) */
+        *p = '-';
+        p += bits >> 63;
+        *p++ = '0';
+        return p;
+    }
+    if (e) {   /* v = m 2^e with m normalised to 2^63 <= m < 2^64 */
+        m = (m | 1ULL << 52) << 11;
+        e -= 1086;
+    } else {   /* subnormal */
+        l = __builtin_clzll(m);
+        m <<= l;
+        e = -1074 - l;
+    }
+    l = e + 63;   /* floor(log2 v) */
+    k = l >= 0 ? (l * 78913) >> 18 : -((-l * 78913 + 262143) >> 18);   /* ~ floor(log10 v) */
+    n = scaled(m, e, 16 - k);
+    if (n >= E17) n = scaled(m, e, 16 - ++k);
+    else if (n < E16) n = scaled(m, e, 16 - --k);
+    if (n >= E17) {   /* rounded up to 10^17 */
+        n = E16;
+        k++;
+    }
+    first = (char)('0' + digits17(n, &hi, &lo, &nd));
+    return emit((int)(bits >> 63), first, hi, lo, k, nd, p);
+}
+
+#ifdef HK_FORMAT_AVX512
+/* Eight values at a time on processors with AVX-512 (F, BW, DQ), the same arithmetic as
+ * write_double, so the same text (tested against it): the table entries gathered, the high
+ * half of m P from four 32-bit products, the first digit and the next 8 split off through
+ * a double (off by at most 1, then corrected), four groups of 4 digits per value in the
+ * 16-bit words of a 64-bit lane, spread into 16 lanes per value and divided as in
+ * digits17. Zero, subnormal, inf and nan take write_double. */
+#define AVX512 __attribute__((target("avx512f,avx512bw,avx512dq,avx2")))
+#define BLOCK 64   /* values taken apart before they are written */
+
+typedef struct {
+    char digits[BLOCK][16];
+    char first[BLOCK];
+    int32_t k[BLOCK];
+    uint32_t nonzero[BLOCK];
+    uint64_t negative, other;   /* bit i: value i is negative, is not a normal number */
+} parts;
+
+AVX512 static __m512i high_half(__m512i a, __m512i b) {
+    const __m512i low32 = _mm512_set1_epi64(0xffffffff);
+    __m512i ah = _mm512_srli_epi64(a, 32), bh = _mm512_srli_epi64(b, 32);
+    __m512i mid1 = _mm512_add_epi64(_mm512_mul_epu32(ah, b),
+                                    _mm512_srli_epi64(_mm512_mul_epu32(a, b), 32));
+    __m512i mid2 = _mm512_add_epi64(_mm512_mul_epu32(a, bh), _mm512_and_si512(mid1, low32));
+    return _mm512_add_epi64(_mm512_add_epi64(_mm512_mul_epu32(ah, bh),
+                                             _mm512_srli_epi64(mid1, 32)),
+                            _mm512_srli_epi64(mid2, 32));
+}
+
+/* scaled() in the lanes of `use`; ex the biased binary exponent */
+AVX512 static __m512i scaled8(__m512i m, __m512i ex, __m512i k, __mmask8 use) {
+    __m512i at = _mm512_slli_epi64(_mm512_sub_epi64(_mm512_set1_epi64(16 - HK_POW10_MIN), k), 1);
+    __m512i p = _mm512_mask_i64gather_epi64(_mm512_setzero_si512(), use, at, HK_POW10, 8);
+    __m512i b = _mm512_cvtepi32_epi64(_mm512_mask_i64gather_epi32(
+        _mm256_setzero_si256(), use, at, &HK_POW10[0].e, 8));
+    __m512i shift = _mm512_sub_epi64(_mm512_sub_epi64(_mm512_set1_epi64(1086 - 65), ex), b);
+    __m512i top = _mm512_srlv_epi64(high_half(m, p), shift);
+    return _mm512_srli_epi64(_mm512_add_epi64(top, _mm512_set1_epi64(1)), 1);
+}
+
+AVX512 static void take_apart8(const double *v, __mmask8 valid, parts *d, int at) {
+    const __m512i one = _mm512_set1_epi64(1), e16 = _mm512_set1_epi64((long long)E16);
+    const __m512i e17 = _mm512_set1_epi64((long long)E17);
+    const __m512i inv = _mm512_set1_epi64(0xd1b71759), tenk = _mm512_set1_epi64(10000);
+    const __m512i e8 = _mm512_set1_epi64(E8);
+    __m512i bits = _mm512_maskz_loadu_epi64(valid, v);
+    __m512i ex = _mm512_and_si512(_mm512_srli_epi64(bits, 52), _mm512_set1_epi64(0x7ff));
+    __mmask8 use = valid & _mm512_cmpneq_epi64_mask(ex, _mm512_setzero_si512()) &
+                   _mm512_cmpneq_epi64_mask(ex, _mm512_set1_epi64(0x7ff));
+    __m512i m = _mm512_slli_epi64(
+        _mm512_or_si512(_mm512_and_si512(bits, _mm512_set1_epi64(0xfffffffffffffLL)),
+                        _mm512_set1_epi64(1LL << 52)), 11);
+    __m512i l = _mm512_sub_epi64(ex, _mm512_set1_epi64(1023));
+    __m512i k = _mm512_srai_epi64(_mm512_mul_epi32(l, _mm512_set1_epi64(78913)), 18);
+    __m512i n = scaled8(m, ex, k, use), q, r, h, groups, g[4];
+    __mmask8 up = _mm512_mask_cmpge_epu64_mask(use, n, e17);
+    __mmask8 down = _mm512_mask_cmplt_epu64_mask(use, n, e16);
+    int t;
+    if (up | down) {
+        k = _mm512_mask_add_epi64(k, up, k, one);
+        k = _mm512_mask_sub_epi64(k, down, k, one);
+        n = _mm512_mask_mov_epi64(n, up | down, scaled8(m, ex, k, up | down));
+        up = _mm512_mask_cmpge_epu64_mask(use, n, e17);   /* rounded up to 10^17 */
+        n = _mm512_mask_mov_epi64(n, up, e16);
+        k = _mm512_mask_add_epi64(k, up, k, one);
+    }
+    /* n = h 10^8 + r: h through a double, within 1 of n / 10^8 (n < 2^57) */
+    h = _mm512_cvttpd_epu64(_mm512_mul_pd(_mm512_cvtepu64_pd(n), _mm512_set1_pd(1e-8)));
+    r = _mm512_sub_epi64(n, _mm512_mul_epu32(h, e8));
+    up = _mm512_cmpgt_epi64_mask(_mm512_setzero_si512(), r);
+    h = _mm512_mask_sub_epi64(h, up, h, one);
+    r = _mm512_mask_add_epi64(r, up, r, e8);
+    up = _mm512_cmpge_epi64_mask(r, e8);
+    h = _mm512_mask_add_epi64(h, up, h, one);
+    r = _mm512_mask_sub_epi64(r, up, r, e8);
+    /* groups: h = (first 10^4 + a0) 10^4 + a1, r = b0 10^4 + b1 */
+    q = _mm512_srli_epi64(_mm512_mul_epu32(h, inv), 45);
+    g[1] = _mm512_sub_epi64(h, _mm512_mul_epu32(q, tenk));
+    h = _mm512_srli_epi64(_mm512_mul_epu32(q, inv), 45);   /* the first digit */
+    g[0] = _mm512_sub_epi64(q, _mm512_mul_epu32(h, tenk));
+    g[2] = _mm512_srli_epi64(_mm512_mul_epu32(r, inv), 45);
+    g[3] = _mm512_sub_epi64(r, _mm512_mul_epu32(g[2], tenk));
+    groups = _mm512_slli_epi16(_mm512_or_si512(
+        _mm512_or_si512(g[0], _mm512_slli_epi64(g[1], 16)),
+        _mm512_or_si512(_mm512_slli_epi64(g[2], 32), _mm512_slli_epi64(g[3], 48))), 2);
+    for (t = 0; t < 4; t++) {   /* values 2t and 2t + 1: 16 lanes each */
+        const __m512i divs = _mm512_set1_epi64((long long)0x8000cccda3d820c5ULL);   /* as in digits17 */
+        const __m512i rest = _mm512_set1_epi64((long long)0x8000080001000080ULL);
+        __m512i spread = _mm512_set_epi16(
+            8 * t + 7, 8 * t + 7, 8 * t + 7, 8 * t + 7, 8 * t + 6, 8 * t + 6, 8 * t + 6, 8 * t + 6,
+            8 * t + 5, 8 * t + 5, 8 * t + 5, 8 * t + 5, 8 * t + 4, 8 * t + 4, 8 * t + 4, 8 * t + 4,
+            8 * t + 3, 8 * t + 3, 8 * t + 3, 8 * t + 3, 8 * t + 2, 8 * t + 2, 8 * t + 2, 8 * t + 2,
+            8 * t + 1, 8 * t + 1, 8 * t + 1, 8 * t + 1, 8 * t, 8 * t, 8 * t, 8 * t);
+        __m512i x = _mm512_permutexvar_epi16(spread, groups);
+        x = _mm512_mulhi_epu16(_mm512_mulhi_epu16(x, divs), rest);
+        x = _mm512_sub_epi16(x, _mm512_slli_epi64(_mm512_mullo_epi16(x, _mm512_set1_epi16(10)), 16));
+        {
+            __mmask32 nz = _mm512_test_epi16_mask(x, x);
+            __m256i bytes = _mm256_add_epi8(_mm512_cvtepi16_epi8(x), _mm256_set1_epi8('0'));
+            _mm256_storeu_si256((__m256i *)d->digits[at + 2 * t], bytes);
+            d->nonzero[at + 2 * t] = nz & 0xffffu;
+            d->nonzero[at + 2 * t + 1] = nz >> 16;
+        }
+    }
+    _mm_storel_epi64((__m128i *)(d->first + at),
+                     _mm_add_epi8(_mm512_cvtepi64_epi8(h), _mm_set1_epi8('0')));
+    _mm256_storeu_si256((__m256i *)(d->k + at), _mm512_cvtepi64_epi32(k));
+    d->negative |= (uint64_t)_mm512_movepi64_mask(bits) << at;
+    d->other |= (uint64_t)(uint8_t)~use << at;
+}
+
+AVX512 static size_t format_avx512(const double *time, const double *values, size_t rows,
+                                   size_t columns, char *out) {
+    size_t total = rows * columns, base, i, r = 0, c = 0;
+    char *p = out;
+    parts d;
+    for (base = 0; base < total; base += BLOCK) {
+        size_t count = total - base < BLOCK ? total - base : BLOCK;
+        int at;
+        d.negative = d.other = 0;
+        for (at = 0; (size_t)at < count; at += 8) {
+            size_t left = count - (size_t)at;
+            take_apart8(values + base + at, (__mmask8)(left >= 8 ? 0xff : (1u << left) - 1), &d, at);
+        }
+        for (i = 0; i < count; i++) {
+            if (c == 0) {
+                p = write_double(time[r], p);
+                *p++ = ',';
+            }
+            if (d.other >> i & 1) {
+                p = write_double(values[base + i], p);
+            } else {
+                uint64_t hi, lo;
+                uint32_t nz = d.nonzero[i];
+                memcpy(&hi, d.digits[i], 8);
+                memcpy(&lo, d.digits[i] + 8, 8);
+                p = emit((int)(d.negative >> i & 1), d.first[i], hi, lo, d.k[i],
+                         nz ? 33 - __builtin_clz(nz) : 1, p);
+            }
+            if (++c == columns) {
+                *p++ = '\n';
+                c = 0;
+                r++;
+            } else {
+                *p++ = ',';
+            }
+        }
+    }
+    return (size_t)(p - out);
+}
+#endif
+
 size_t hk_csv_capacity(size_t rows, size_t columns) {
     return rows * (columns + 1) * HK_CSV_MAX_CHARS;
 }
 
+int hk_csv_widest(void) {
+#ifdef HK_FORMAT_AVX512
+    if (__builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
+        __builtin_cpu_supports("avx512dq"))
+        return HK_CSV_AVX512;
+#endif
+#ifdef HK_FORMAT_SSE2
+    return HK_CSV_SSE2;
+#else
+    return HK_CSV_PORTABLE;
+#endif
+}
+
 size_t hk_format_csv(const double *time, const double *values, size_t rows, size_t columns,
-                     char *out, size_t cap) {
+                     char *out, size_t cap, int widest) {
     size_t r, c;
     char *p = out;
     if (cap < hk_csv_capacity(rows, columns)) return 0;
+#ifdef HK_FORMAT_AVX512
+    if (columns && widest >= HK_CSV_AVX512 && hk_csv_widest() == HK_CSV_AVX512)
+        return format_avx512(time, values, rows, columns, out);
+#else
+    (void)widest;   /* one path only */
+#endif
     for (r = 0; r < rows; r++) {
         for (c = 0; c <= columns; c++) {   /* one call site, so that it is inlined */
             p = write_double(c ? values[r * columns + c - 1] : time[r], p);
@@ -203,12 +390,4 @@ size_t hk_format_csv(const double *time, const double *values, size_t rows, size
         }
     }
     return (size_t)(p - out);
-}
-
-const char *hk_csv_digits(void) {
-#ifdef HK_FORMAT_SSE2
-    return "sse2";
-#else
-    return "portable";
-#endif
 }

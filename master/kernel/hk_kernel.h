@@ -104,13 +104,16 @@ int64_t hk_now_ns(void);
 /* Formats rows as CSV lines "t,v1,...,vn\n", each value with 17 significant digits (trailing
  * zeros dropped, at most 24 characters), which read back to the same double; returns the
  * bytes written, or 0 when cap is less than hk_csv_capacity(rows, columns) (HK_CSV_MAX_CHARS
- * a value: the formatter writes ahead of the text it keeps). */
+ * a value: the formatter writes ahead of the text it keeps). Every way of formatting gives
+ * the same text; `widest` bounds the one taken (hk_csv_widest() for the fastest). */
 #define HK_CSV_MAX_CHARS 40
+enum { HK_CSV_PORTABLE = 0, HK_CSV_SSE2 = 1, HK_CSV_AVX512 = 2 };
 size_t hk_csv_capacity(size_t rows, size_t columns);
 size_t hk_format_csv(const double *time, const double *values, size_t rows, size_t columns,
-                     char *out, size_t cap);
-/* How this build turns digits into text: "sse2" or "portable" (64-bit words). */
-const char *hk_csv_digits(void);
+                     char *out, size_t cap, int widest);
+/* The widest way this build has on this processor: HK_CSV_AVX512 (eight values at a time),
+ * HK_CSV_SSE2 (one at a time, x86-64) or HK_CSV_PORTABLE (one at a time, 64-bit words). */
+int hk_csv_widest(void);
 
 #ifdef __cplusplus
 }

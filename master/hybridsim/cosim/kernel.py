@@ -24,7 +24,7 @@ if TYPE_CHECKING:
     from hybridsim.cosim.simulation import Simulation, _Buffers, _StopFlag
 
 __all__ = ["KernelStepper", "build_plan", "write_plan_file", "format_csv", "CsvFormatter",
-           "csv_digits", "library_path", "PLAN_VERSION"]
+           "csv_widest", "CSV_WAYS", "library_path", "PLAN_VERSION"]
 
 PLAN_VERSION = 1
 ROOT = Path(__file__).resolve().parents[3]
@@ -85,8 +85,8 @@ def _library() -> ctypes.CDLL:
     lib.hk_csv_capacity.restype = c_size_t
     lib.hk_csv_capacity.argtypes = [c_size_t, c_size_t]
     lib.hk_format_csv.restype = c_size_t
-    lib.hk_format_csv.argtypes = [_D, _D, c_size_t, c_size_t, c_char_p, c_size_t]
-    lib.hk_csv_digits.restype = c_char_p
+    lib.hk_format_csv.argtypes = [_D, _D, c_size_t, c_size_t, c_char_p, c_size_t, c_int]
+    lib.hk_csv_widest.restype = c_int
     return lib
 
 
@@ -233,13 +233,18 @@ class KernelStepper:
             self._k = None
 
 
+CSV_WAYS = ("portable", "sse2", "avx512")   # hk_format.c's ways to the same text, narrow first
+
+
 class CsvFormatter:
     """CSV lines 'time,v1,...' with 17 significant digits (exact round trip), formatted in C
-    into a buffer kept between calls."""
+    into a buffer kept between calls; `widest`: the widest of CSV_WAYS to take (None: the
+    fastest this kernel and processor have)."""
 
-    def __init__(self) -> None:
+    def __init__(self, widest: str | None = None) -> None:
         self._lib = _library()
         self._buf = np.zeros(0, dtype=np.uint8)
+        self._widest = CSV_WAYS.index(widest) if widest else len(CSV_WAYS)
 
     def __call__(self, time: np.ndarray, values: np.ndarray) -> memoryview:
         rows, cols = values.shape
@@ -249,18 +254,19 @@ class CsvFormatter:
         if len(self._buf) < cap:
             self._buf = np.zeros(cap, dtype=np.uint8)
         n = self._lib.hk_format_csv(time.ctypes.data_as(_D), values.ctypes.data_as(_D), rows,
-                                    cols, self._buf.ctypes.data_as(c_char_p), cap)
+                                    cols, self._buf.ctypes.data_as(c_char_p), cap,
+                                    self._widest)
         return memoryview(self._buf)[:n]
 
 
-def csv_digits() -> str:
-    """How the loaded kernel turns digits into text: 'sse2' or 'portable'."""
-    return _library().hk_csv_digits().decode()
+def csv_widest() -> str:
+    """The widest of CSV_WAYS the loaded kernel has on this processor."""
+    return CSV_WAYS[_library().hk_csv_widest()]
 
 
-def format_csv(time: np.ndarray, values: np.ndarray) -> bytes:
+def format_csv(time: np.ndarray, values: np.ndarray, widest: str | None = None) -> bytes:
     """CSV lines 'time,v1,...' with 17 significant digits (exact round trip), in C."""
-    return bytes(CsvFormatter()(time, values))
+    return bytes(CsvFormatter(widest)(time, values))
 
 
 def write_plan_file(path: Path, sim: "Simulation", names: Sequence[str]) -> Path:
