@@ -281,3 +281,14 @@ def test_csv_formatter_eight_at_a_time_writes_the_same_text(columns):
     time = np.arange(rows) * 1e-4
     for values in (bits, signal, ints):
         assert format_csv(time, values) == format_csv(time, values, "sse2")
+
+
+def test_csv_write_error_names_the_file(tmp_path):
+    """A failed write(2) in the C writer comes back as OSError with its errno and the file."""
+    import errno
+    from hybridsim.cosim.kernel import CsvFormatter
+    path = tmp_path / "r.csv"
+    path.write_bytes(b"")
+    with open(path, "rb") as f, pytest.raises(OSError) as e:   # not open for writing
+        CsvFormatter().write(f, np.zeros(3), np.ones((3, 2)))
+    assert e.value.errno == errno.EBADF and "r.csv" in str(e.value)

@@ -10,11 +10,14 @@
  * subnormals the unit is larger still), so a correctly rounded reader returns v. The digits
  * need not be those of printf("%.17g") (they may differ in the last digit where v 10^s is
  * within 0.006 of a half); the test suite checks the round trip on random bit patterns. */
+#define _POSIX_C_SOURCE 200809L   /* write */
 #include "hk_kernel.h"
 
+#include <errno.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <string.h>
+#include <unistd.h>
 
 #include "hk_pow10.h"
 
@@ -390,4 +393,23 @@ size_t hk_format_csv(const double *time, const double *values, size_t rows, size
         }
     }
     return (size_t)(p - out);
+}
+
+long long hk_write_csv(int fd, const double *time, const double *values, size_t rows,
+                       size_t columns, char *buf, size_t size, int widest) {
+    size_t block = size / hk_csv_capacity(1, columns), r, n, done;
+    long long total = 0;
+    ssize_t w;
+    if (!block) return -EINVAL;
+    for (r = 0; r < rows; r += block) {
+        n = hk_format_csv(time + r, values + r * columns, rows - r < block ? rows - r : block,
+                          columns, buf, size, widest);
+        for (done = 0; done < n; done += (size_t)w) {
+            w = write(fd, buf + done, n - done);
+            if (w < 0 && errno != EINTR) return -errno;
+            if (w < 0) w = 0;
+        }
+        total += (long long)n;
+    }
+    return total;
 }

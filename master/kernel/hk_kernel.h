@@ -111,6 +111,12 @@ enum { HK_CSV_PORTABLE = 0, HK_CSV_SSE2 = 1, HK_CSV_AVX512 = 2 };
 size_t hk_csv_capacity(size_t rows, size_t columns);
 size_t hk_format_csv(const double *time, const double *values, size_t rows, size_t columns,
                      char *out, size_t cap, int widest);
+/* Formats rows as hk_format_csv does, block by block into buf (size bytes, at least
+ * hk_csv_capacity(1, columns): a buffer small enough for the cache spares the memory
+ * traffic), and writes them to the file descriptor fd; returns the bytes written, or -errno
+ * (EINVAL: buf too small for a row). */
+long long hk_write_csv(int fd, const double *time, const double *values, size_t rows,
+                       size_t columns, char *buf, size_t size, int widest);
 /* The widest way this build has on this processor: HK_CSV_AVX512 (eight values at a time),
  * HK_CSV_SSE2 (one at a time, x86-64) or HK_CSV_PORTABLE (one at a time, 64-bit words). */
 int hk_csv_widest(void);

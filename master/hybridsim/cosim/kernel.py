@@ -4,15 +4,17 @@ steps of the algorithm's programmes and returns; Python does everything between 
 
 `build_plan` encodes a run for hk_create (the layout is documented in hk_kernel.c);
 `write_plan_file` writes the same plan with the FMUs and start values for hk_driver, the C
-floor of `make bench`; `format_csv` is the kernel's CSV formatter for the result writer."""
+floor of `make bench`; `CsvFormatter` writes the result writer's CSV rows in C, `format_csv`
+the same as bytes."""
 from __future__ import annotations
 
 import ctypes
 import os
+import tempfile
 from ctypes import POINTER, Structure, c_char_p, c_double, c_int, c_int64, c_size_t, c_void_p
 from functools import lru_cache
 from pathlib import Path
-from typing import TYPE_CHECKING, Iterator, Sequence
+from typing import IO, TYPE_CHECKING, Iterator, Sequence
 
 import numpy as np
 
@@ -87,6 +89,8 @@ def _library() -> ctypes.CDLL:
     lib.hk_format_csv.restype = c_size_t
     lib.hk_format_csv.argtypes = [_D, _D, c_size_t, c_size_t, c_char_p, c_size_t, c_int]
     lib.hk_csv_widest.restype = c_int
+    lib.hk_write_csv.restype = ctypes.c_longlong
+    lib.hk_write_csv.argtypes = [c_int, _D, _D, c_size_t, c_size_t, c_char_p, c_size_t, c_int]
     return lib
 
 
@@ -237,26 +241,32 @@ CSV_WAYS = ("portable", "sse2", "avx512")   # hk_format.c's ways to the same tex
 
 
 class CsvFormatter:
-    """CSV lines 'time,v1,...' with 17 significant digits (exact round trip), formatted in C
-    into a buffer kept between calls; `widest`: the widest of CSV_WAYS to take (None: the
+    """Writes CSV lines 'time,v1,...' with 17 significant digits (exact round trip), formatted
+    in C block by block into a buffer of BLOCK bytes kept between calls (it stays in the
+    cache, a chunk's text would not); `widest`: the widest of CSV_WAYS to take (None: the
     fastest this kernel and processor have)."""
+    BLOCK = 1 << 18
 
     def __init__(self, widest: str | None = None) -> None:
         self._lib = _library()
         self._buf = np.zeros(0, dtype=np.uint8)
         self._widest = CSV_WAYS.index(widest) if widest else len(CSV_WAYS)
 
-    def __call__(self, time: np.ndarray, values: np.ndarray) -> memoryview:
+    def write(self, file: IO[bytes], time: np.ndarray, values: np.ndarray) -> None:
+        """Appends the lines of these rows to a file."""
         rows, cols = values.shape
         time = np.ascontiguousarray(time, dtype=np.float64)
         values = np.ascontiguousarray(values, dtype=np.float64)
-        cap = self._lib.hk_csv_capacity(rows, cols)
-        if len(self._buf) < cap:
-            self._buf = np.zeros(cap, dtype=np.uint8)
-        n = self._lib.hk_format_csv(time.ctypes.data_as(_D), values.ctypes.data_as(_D), rows,
-                                    cols, self._buf.ctypes.data_as(c_char_p), cap,
-                                    self._widest)
-        return memoryview(self._buf)[:n]
+        size = max(self.BLOCK, self._lib.hk_csv_capacity(1, cols))
+        if len(self._buf) < size:
+            self._buf = np.zeros(size, dtype=np.uint8)
+        file.flush()
+        n = self._lib.hk_write_csv(file.fileno(), time.ctypes.data_as(_D),
+                                   values.ctypes.data_as(_D), rows, cols,
+                                   self._buf.ctypes.data_as(c_char_p), len(self._buf),
+                                   self._widest)
+        if n < 0:
+            raise OSError(-n, f"{os.strerror(-n)}: {getattr(file, 'name', 'the CSV file')}")
 
 
 def csv_widest() -> str:
@@ -266,7 +276,10 @@ def csv_widest() -> str:
 
 def format_csv(time: np.ndarray, values: np.ndarray, widest: str | None = None) -> bytes:
     """CSV lines 'time,v1,...' with 17 significant digits (exact round trip), in C."""
-    return bytes(CsvFormatter(widest)(time, values))
+    with tempfile.TemporaryFile() as f:
+        CsvFormatter(widest).write(f, time, values)
+        f.seek(0)
+        return f.read()
 
 
 def write_plan_file(path: Path, sim: "Simulation", names: Sequence[str]) -> Path:

@@ -190,7 +190,9 @@ class ResultWriter(Observer):
             self._queue.put((chunk.time.copy(), chunk.values.copy()))
 
     def _write(self, time: np.ndarray, values: np.ndarray) -> None:
-        if self.format == ".csv":
+        if self.format == ".csv" and self._format:
+            self._format.write(self._files[0], time, values)
+        elif self.format == ".csv":
             self._files[0].write(self._csv(time, values))
         elif self.format == ".npz":
             self._files[0].write(time.tobytes())
@@ -200,9 +202,9 @@ class ResultWriter(Observer):
             for j, f in enumerate(self._files[1:]):
                 f.write(np.ascontiguousarray(values[:, j]).tobytes())
 
-    def _csv(self, time: np.ndarray, values: np.ndarray) -> bytes | memoryview:
-        if self._format:
-            return self._format(time, values)
+    @staticmethod
+    def _csv(time: np.ndarray, values: np.ndarray) -> bytes:
+        """The rows in Python, where the kernel is not built (about 20 times slower)."""
         import io
         text = io.StringIO()
         np.savetxt(text, np.column_stack([time, values]), delimiter=",", fmt="%.17g")
