@@ -224,6 +224,8 @@ typedef struct {
     uint64_t negative, other;   /* bit i: value i is negative, is not a normal number */
 } parts;
 
+/* the high 64 bits of a b, lane by lane, from 32-bit halves (no carry is lost: each sum
+ * stays below 2^64) */
 AVX512 static __m512i high_half(__m512i a, __m512i b) {
     const __m512i low32 = _mm512_set1_epi64(0xffffffff);
     __m512i ah = _mm512_srli_epi64(a, 32), bh = _mm512_srli_epi64(b, 32);
@@ -250,7 +252,12 @@ AVX512 static void take_apart8(const double *v, __mmask8 valid, parts *d, int at
     const __m512i one = _mm512_set1_epi64(1), e16 = _mm512_set1_epi64((long long)E16);
     const __m512i e17 = _mm512_set1_epi64((long long)E17);
     const __m512i inv = _mm512_set1_epi64(0xd1b71759), tenk = _mm512_set1_epi64(10000);
-    const __m512i e8 = _mm512_set1_epi64(E8);
+    const __m512i e8 = _mm512_set1_epi64(E8), ten = _mm512_set1_epi16(10);
+    /* digits17's D_j and S_j, j = 0..3 in the words of each 64-bit lane */
+    const __m512i div = _mm512_set1_epi64((long long)0x8000cccda3d820c5ULL);
+    const __m512i rest = _mm512_set1_epi64((long long)0x8000080001000080ULL);
+    const __m512i spread = _mm512_set_epi16(7, 7, 7, 7, 6, 6, 6, 6, 5, 5, 5, 5, 4, 4, 4, 4,
+                                            3, 3, 3, 3, 2, 2, 2, 2, 1, 1, 1, 1, 0, 0, 0, 0);
     __m512i bits = _mm512_maskz_loadu_epi64(valid, v);
     __m512i ex = _mm512_and_si512(_mm512_srli_epi64(bits, 52), _mm512_set1_epi64(0x7ff));
     __mmask8 use = valid & _mm512_cmpneq_epi64_mask(ex, _mm512_setzero_si512()) &
@@ -291,24 +298,17 @@ AVX512 static void take_apart8(const double *v, __mmask8 valid, parts *d, int at
     groups = _mm512_slli_epi16(_mm512_or_si512(
         _mm512_or_si512(g[0], _mm512_slli_epi64(g[1], 16)),
         _mm512_or_si512(_mm512_slli_epi64(g[2], 32), _mm512_slli_epi64(g[3], 48))), 2);
-    for (t = 0; t < 4; t++) {   /* values 2t and 2t + 1: 16 lanes each */
-        const __m512i divs = _mm512_set1_epi64((long long)0x8000cccda3d820c5ULL);   /* as in digits17 */
-        const __m512i rest = _mm512_set1_epi64((long long)0x8000080001000080ULL);
-        __m512i spread = _mm512_set_epi16(
-            8 * t + 7, 8 * t + 7, 8 * t + 7, 8 * t + 7, 8 * t + 6, 8 * t + 6, 8 * t + 6, 8 * t + 6,
-            8 * t + 5, 8 * t + 5, 8 * t + 5, 8 * t + 5, 8 * t + 4, 8 * t + 4, 8 * t + 4, 8 * t + 4,
-            8 * t + 3, 8 * t + 3, 8 * t + 3, 8 * t + 3, 8 * t + 2, 8 * t + 2, 8 * t + 2, 8 * t + 2,
-            8 * t + 1, 8 * t + 1, 8 * t + 1, 8 * t + 1, 8 * t, 8 * t, 8 * t, 8 * t);
-        __m512i x = _mm512_permutexvar_epi16(spread, groups);
-        x = _mm512_mulhi_epu16(_mm512_mulhi_epu16(x, divs), rest);
-        x = _mm512_sub_epi16(x, _mm512_slli_epi64(_mm512_mullo_epi16(x, _mm512_set1_epi16(10)), 16));
-        {
-            __mmask32 nz = _mm512_test_epi16_mask(x, x);
-            __m256i bytes = _mm256_add_epi8(_mm512_cvtepi16_epi8(x), _mm256_set1_epi8('0'));
-            _mm256_storeu_si256((__m256i *)d->digits[at + 2 * t], bytes);
-            d->nonzero[at + 2 * t] = nz & 0xffffu;
-            d->nonzero[at + 2 * t + 1] = nz >> 16;
-        }
+    for (t = 0; t < 4; t++) {   /* values 2t, 2t + 1: group j of value v (word 4v + j) in 4 lanes */
+        __m512i x = _mm512_permutexvar_epi16(
+            _mm512_add_epi16(spread, _mm512_set1_epi16((short)(8 * t))), groups);
+        __mmask32 nz;
+        x = _mm512_mulhi_epu16(_mm512_mulhi_epu16(x, div), rest);
+        x = _mm512_sub_epi16(x, _mm512_slli_epi64(_mm512_mullo_epi16(x, ten), 16));
+        nz = _mm512_test_epi16_mask(x, x);
+        _mm256_storeu_si256((__m256i *)d->digits[at + 2 * t],
+                            _mm256_add_epi8(_mm512_cvtepi16_epi8(x), _mm256_set1_epi8('0')));
+        d->nonzero[at + 2 * t] = nz & 0xffffu;
+        d->nonzero[at + 2 * t + 1] = nz >> 16;
     }
     _mm_storel_epi64((__m128i *)(d->first + at),
                      _mm_add_epi8(_mm512_cvtepi64_epi8(h), _mm_set1_epi8('0')));
@@ -328,7 +328,8 @@ AVX512 static size_t format_avx512(const double *time, const double *values, siz
         d.negative = d.other = 0;
         for (at = 0; (size_t)at < count; at += 8) {
             size_t left = count - (size_t)at;
-            take_apart8(values + base + at, (__mmask8)(left >= 8 ? 0xff : (1u << left) - 1), &d, at);
+            take_apart8(values + base + at, (__mmask8)(left >= 8 ? 0xff : (1u << left) - 1), &d,
+                        at);
         }
         for (i = 0; i < count; i++) {
             if (c == 0) {
