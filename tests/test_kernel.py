@@ -227,7 +227,7 @@ def test_csv_digit_splits_are_exact_in_their_ranges():
     Portable digits8: a / 100 = a 10486 >> 20 for a < 10^4, w / 10 = w 103 >> 10 for w < 100.
     SSE2 digits17: lane j of a group g < 10^4 gives g / 10^(3-j) as (4g D_j >> 16) S_j >> 16
     (16-bit multiply-highs), and x / 10^4 = x 0xd1b71759 >> 45 for every x < 2^32: with
-    0xd1b71759 = (2^45 + e) / 10^4, the error x e / 2^45 stays below the 1/10^4 that
+    0xd1b71759 = (2^45 + e) / 10^4, the error x e / (10^4 2^45) stays below the 1/10^4 that
     separates x / 10^4 from the next integer when x e < 2^45, so for e < 2^13."""
     a = np.arange(10000, dtype=np.int64)
     w = np.arange(100, dtype=np.int64)

@@ -110,7 +110,8 @@ def _fmpy(ssp: Path, h: float, steps: int) -> float:
     for n in (10, 10 + steps):
         t = time.perf_counter()
         try:   # fmpy prints the units' log messages: not for the table
-            with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+            with contextlib.redirect_stdout(io.StringIO()), \
+                    contextlib.redirect_stderr(io.StringIO()):
                 simulate_ssp(str(ssp), stop_time=n * h * (1 - 1e-9), step_size=h)
         except Exception:   # noqa: BLE001 (a unit's error in fmpy's run: no figure)
             return math.nan
@@ -165,7 +166,8 @@ def main(argv: list[str] | None = None) -> int:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--ssp", default="build/ssp", help="folder of packed .ssp archives")
     p.add_argument("--archives", nargs="+", choices=ARCHIVES, default=list(ARCHIVES),
-                   metavar="NAME", help=f"archives to measure (default all: {', '.join(ARCHIVES)})")
+                   metavar="NAME",
+                   help=f"archives to measure (default all: {', '.join(ARCHIVES)})")
     p.add_argument("--steps", type=float, nargs="+", default=[1e-4, 1e-3],
                    help="communication steps to measure, in s (default 1e-4 1e-3)")
     p.add_argument("--count", type=int, default=10000, help="steps per run (default 10000)")
