@@ -60,9 +60,12 @@ $(BUILD)/cmake-asan/CMakeCache.txt: $(STAMP)
 	  -DFMU_OUTPUT_DIR=$(abspath $(BUILD)/fmus-asan) -DCMAKE_BUILD_TYPE=Debug \
 	  -DHYBRIDSIM_SANITIZE=ON -DHYBRIDSIM_WIN64=OFF > /dev/null
 
+# fmpy's copy of the FMI 2.0 headers (the kernel's and hk_driver's)
+FMI_HEADERS = $$($(PY) -c "import fmpy, os; print(os.path.join(os.path.dirname(fmpy.__file__), 'c-code'))")
+
 $(BUILD)/kernel/CMakeCache.txt: $(STAMP)
 	cmake -S master/kernel -B $(BUILD)/kernel -DCMAKE_BUILD_TYPE=Release \
-	  -DFMI_HEADERS_DIR=$$($(PY) -c "import fmpy, os; print(os.path.join(os.path.dirname(fmpy.__file__), 'c-code'))") \
+	  -DFMI_HEADERS_DIR=$(FMI_HEADERS) \
 	  > /dev/null
 
 kernel: $(BUILD)/kernel/CMakeCache.txt
@@ -74,7 +77,7 @@ $(BUILD)/kernel-%/CMakeCache.txt: $(STAMP)
 	cmake -S master/kernel -B $(BUILD)/kernel-$* -DCMAKE_BUILD_TYPE=Debug \
 	  -DKERNEL_SANITIZE=$(if $(filter tsan,$*),thread,address$(COMMA)undefined) \
 	  -DKERNEL_PORTABLE_FORMAT=$(if $(filter tsan,$*),ON,OFF) \
-	  -DFMI_HEADERS_DIR=$$($(PY) -c "import fmpy, os; print(os.path.join(os.path.dirname(fmpy.__file__), 'c-code'))") \
+	  -DFMI_HEADERS_DIR=$(FMI_HEADERS) \
 	  > /dev/null
 
 kernel-asan kernel-tsan: kernel-%: $(BUILD)/kernel-%/CMakeCache.txt

@@ -1,6 +1,7 @@
-"""Benchmark (`make bench`): the master's stepping loop against real floors, for every packed
-archive at 0.1 ms and 1 ms, in one run, on one core (the machine is shared: ratios within one
-run are what to compare, absolute times are noisy).
+"""Benchmark (`make bench`): the master's stepping loop against real floors, for the packed
+archives (all by default) at 0.1 ms and 1 ms, in one run, on one core but for 'csv 2 cores'
+(the machine is shared: ratios within one run are what to compare, absolute times are
+noisy).
 
 For each archive and step, in rounds interleaving the cases (median of the rounds):
   master      `hybridsim run` loop (C kernel), one variable recorded in memory: the run's
@@ -74,6 +75,15 @@ def _csv_run(system: object, h: float, steps: int, folder: Path,
         return (time.perf_counter() - start.at) / steps * 1e6
 
 
+def run_driver(sim: Simulation, folder: Path, steps: int, *options: str) -> dict[str, str]:
+    """hk_driver on the plan of `sim` (the same FMUs, start values and loop) for `steps`
+    steps: what it prints, name by name."""
+    plan = write_plan_file(folder / "plan.txt", sim, [])
+    out = subprocess.run([str(DRIVER), str(plan), str(steps), *options], capture_output=True,
+                         text=True, check=True).stdout
+    return dict(x.split("=") for x in out.split())
+
+
 def _master(ssp: Path, h: float, steps: int, folder: Path,
             parameters: dict[str, object], cpu: int, second: int | None) -> dict[str, float]:
     """us/step of the master (minimal recording, then every output to CSV, on one core and
@@ -86,10 +96,7 @@ def _master(ssp: Path, h: float, steps: int, folder: Path,
             if r.error:
                 raise Stopped(r.steps, r.error)
             out["master"] = r.wall_time / steps * 1e6
-            plan = write_plan_file(folder / "plan.txt", sim, [])
-            line = subprocess.run([str(DRIVER), str(plan), str(steps)], capture_output=True,
-                                  text=True, check=True).stdout
-            values = dict(x.split("=") for x in line.split())
+            values = run_driver(sim, folder, steps)
             out["C floor"] = float(values["loop_us_per_step"])
             out["doStep"] = float(values["do_step_us_per_step"])
         out["master+csv"] = _csv_run(system, h, steps, folder, parameters)

@@ -6,15 +6,13 @@ The C floor is what the machine itself allows; the master can at best match it."
 from __future__ import annotations
 
 import argparse
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
 from typing import NamedTuple
 
-from hybridsim.bench import DRIVER, MINIMAL
+from hybridsim.bench import DRIVER, MINIMAL, run_driver
 from hybridsim.cosim import Settings, Simulation
-from hybridsim.cosim.kernel import write_plan_file
 from hybridsim.cosim.simulation import realtime_priority, spin_time, wants_fifo
 from hybridsim.defaults import PACING_MODES
 from hybridsim.ssp.reader import open_system
@@ -46,13 +44,9 @@ def floor_paced(ssp: Path, h: float, seconds: float, pacing: str, folder: Path) 
     with open_system(ssp) as system, Simulation(system, Settings(
             step=h, stop_time=h, record=MINIMAL)) as sim:
         sim.run(keep=[])   # sets the run up as the master does; the plan is what it ran
-        plan = write_plan_file(folder / "plan.txt", sim, [])
         with realtime_priority(wants_fifo(pacing)) as fifo:   # the driver inherits it
-            spin = spin_time(pacing, h, fifo)
-            out = subprocess.run([str(DRIVER), str(plan), str(int(round(seconds / h))),
-                                  "--realtime", f"{spin * 1e6:g}"], capture_output=True,
-                                 text=True, check=True).stdout
-    v = dict(x.split("=") for x in out.split())
+            v = run_driver(sim, folder, int(round(seconds / h)), "--realtime",
+                           f"{spin_time(pacing, h, fifo) * 1e6:g}")
     return Paced(int(v["late_steps"]), int(v["steps"]), float(v["max_lateness_s"]),
                  float(v["p999_lateness_s"]), float(v["wall_s"]))
 

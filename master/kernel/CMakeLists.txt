@@ -1,5 +1,6 @@
 # The stepping kernel of the master (libhybridsim_kernel.so, loaded by hybridsim.cosim.kernel)
-# and hk_driver, the C floor of `make bench`. `make kernel` runs, standalone:
+# and hk_driver, the C floor of `make bench` and `make bench-realtime`. `make kernel` runs,
+# standalone:
 #   cmake -S master/kernel -B build/kernel -DFMI_HEADERS_DIR=<fmpy>/c-code
 #   cmake --build build/kernel
 cmake_minimum_required(VERSION 3.18)

@@ -82,14 +82,11 @@ static int by_value(const void *a, const void *b) {
 /* The paced loop's lateness: how many steps ended late, the maximum, the 99.9th percentile. */
 static void report_lateness(double *late, int64_t steps, double wall_s) {
     int64_t i, n_late = 0, rank = (int64_t)((double)steps * 0.999 + 0.999999);
-    double max = late[0];
-    for (i = 0; i < steps; i++) {
-        n_late += late[i] > 0;
-        if (late[i] > max) max = late[i];
-    }
+    for (i = 0; i < steps; i++) n_late += late[i] > 0;
     qsort(late, (size_t)steps, sizeof *late, by_value);
     printf("late_steps=%lld steps=%lld max_lateness_s=%.9f p999_lateness_s=%.9f wall_s=%.6f\n",
-           (long long)n_late, (long long)steps, max, late[(rank < 1 ? 1 : rank) - 1], wall_s);
+           (long long)n_late, (long long)steps, late[steps - 1], late[(rank < 1 ? 1 : rank) - 1],
+           wall_s);
 }
 
 static void check(int status, const char *what, const unit *u) {
@@ -196,19 +193,17 @@ int main(int argc, char **argv) {
     if (spin_us >= 0) {
         late = malloc((size_t)steps * sizeof *late);
         if (!late) die("no memory for %lld steps' lateness", (long long)steps);
-        start = hk_now_ns();
-        hk_run(k, 0, steps, 0, NULL, NULL, 0, start, (int64_t)(spin_us * 1e3), late, &rp);
-        loop_s = (double)(hk_now_ns() - start) * 1e-9;
-        if (rp.status != HK_OK) die("the loop stopped after %lld steps (status %d)",
-                                    (long long)rp.steps, rp.status);
+    }
+    start = hk_now_ns();
+    hk_run(k, 0, steps, 0, NULL, NULL, 0, late ? start : 0, late ? (int64_t)(spin_us * 1e3) : 0,
+           late, &rp);
+    loop_s = (double)(hk_now_ns() - start) * 1e-9;
+    if (rp.status != HK_OK) die("the loop stopped after %lld steps (status %d)",
+                                (long long)rp.steps, rp.status);
+    if (late) {
         report_lateness(late, steps, loop_s);
         free(late);
     } else {
-        start = hk_now_ns();
-        hk_run(k, 0, steps, 0, NULL, NULL, 0, 0, 0, NULL, &rp);
-        loop_s = (double)(hk_now_ns() - start) * 1e-9;
-        if (rp.status != HK_OK) die("the loop stopped after %lld steps (status %d)",
-                                    (long long)rp.steps, rp.status);
         start = hk_now_ns();
         for (s = 0; s < steps; s++) {
             double t = t0 + (double)(steps + s) * h;

@@ -24,7 +24,8 @@
 /* Three ways to the same text: on x86-64 one value at a time with SSE2 (which every x86-64
  * has) or, where the processor has AVX-512, eight at a time; elsewhere, or built with
  * HK_FORMAT_PORTABLE (as the ThreadSanitizer build is, so that the tests run it too), one
- * value in 64-bit words. hk_format_csv takes the widest the processor has, up to `widest`. */
+ * value in 64-bit words. hk_format_csv takes AVX-512 where the processor has it and `widest`
+ * allows it, else the build's one-value way. */
 #if defined(__SSE2__) && defined(__x86_64__) && !defined(HK_FORMAT_PORTABLE)
 #include <immintrin.h>
 #define HK_FORMAT_SSE2 1

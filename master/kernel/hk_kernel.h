@@ -76,7 +76,7 @@ size_t hk_columns(const hk_kernel *k);
 
 /* A paced run (start_ns > 0) on a thread of its own (hk_pacer.c): steps k0+1 .. k0+n in chunks
  * of `chunk` steps, each into the next slot of a ring (the slot's buffers as for hk_run; its
- * k0, n and report filled in). The caller takes the slots in order with hk_pacer_next (the
+ * report filled in). The caller takes the slots in order with hk_pacer_next (the
  * slot's index; HK_PACER_WAIT after timeout_ns without one; HK_PACER_OVER when the run has
  * ended: done, failed (see the last slot's report) or stopped) and gives each back with
  * hk_pacer_release when done with its buffers. hk_pacer_stop ends the run after the chunk in
@@ -84,7 +84,6 @@ size_t hk_columns(const hk_kernel *k);
  * caller's scheduling (SCHED_FIFO where set). No FMU may be called by others meanwhile. */
 typedef struct {
     double *time, *values, *lateness;
-    int64_t k0, n;
     hk_report report;
 } hk_slot;
 typedef struct hk_pacer hk_pacer;
@@ -105,7 +104,8 @@ int64_t hk_now_ns(void);
  * zeros dropped, at most 24 characters), which read back to the same double; returns the
  * bytes written, or 0 when cap is less than hk_csv_capacity(rows, columns) (HK_CSV_MAX_CHARS
  * a value: the formatter writes ahead of the text it keeps). Every way of formatting gives
- * the same text; `widest` bounds the one taken (hk_csv_widest() for the fastest). */
+ * the same text; `widest` below HK_CSV_AVX512 keeps to the build's one-value way (SSE2 or
+ * portable, fixed when it is compiled). */
 #define HK_CSV_MAX_CHARS 40
 enum { HK_CSV_PORTABLE = 0, HK_CSV_SSE2 = 1, HK_CSV_AVX512 = 2 };
 size_t hk_csv_capacity(size_t rows, size_t columns);

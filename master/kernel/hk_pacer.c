@@ -27,6 +27,7 @@ static void *pace(void *arg) {
     int64_t k0 = p->k0, c;
     for (c = 0; k0 < p->end; c++) {
         hk_slot *s = &p->slots[c % p->n_slots];
+        int64_t n = p->end - k0 < p->chunk ? p->end - k0 : p->chunk;
         int failed;
         pthread_mutex_lock(&p->lock);
         while (!p->stop && c - p->released >= p->n_slots)
@@ -34,10 +35,8 @@ static void *pace(void *arg) {
         failed = p->stop;
         pthread_mutex_unlock(&p->lock);
         if (failed) break;
-        s->k0 = k0;
-        s->n = p->end - k0 < p->chunk ? p->end - k0 : p->chunk;
-        failed = hk_run(p->k, s->k0, s->n, p->record_every, s->time, s->values,
-                        p->rec_capacity, p->start_ns, p->spin_ns, s->lateness, &s->report);
+        failed = hk_run(p->k, k0, n, p->record_every, s->time, s->values, p->rec_capacity,
+                        p->start_ns, p->spin_ns, s->lateness, &s->report);
         k0 += s->report.steps;
         pthread_mutex_lock(&p->lock);
         p->filled++;

@@ -52,8 +52,7 @@ class _Report(Structure):
 
 class _Slot(Structure):
     _fields_ = [("time", POINTER(c_double)), ("values", POINTER(c_double)),
-                ("lateness", POINTER(c_double)), ("k0", c_int64), ("n", c_int64),
-                ("report", _Report)]
+                ("lateness", POINTER(c_double)), ("report", _Report)]
 
 
 _D = POINTER(c_double)
@@ -86,8 +85,6 @@ def _library() -> ctypes.CDLL:
     lib.hk_now_ns.restype = c_int64
     lib.hk_csv_capacity.restype = c_size_t
     lib.hk_csv_capacity.argtypes = [c_size_t, c_size_t]
-    lib.hk_format_csv.restype = c_size_t
-    lib.hk_format_csv.argtypes = [_D, _D, c_size_t, c_size_t, c_char_p, c_size_t, c_int]
     lib.hk_csv_widest.restype = c_int
     lib.hk_write_csv.restype = ctypes.c_longlong
     lib.hk_write_csv.argtypes = [c_int, _D, _D, c_size_t, c_size_t, c_char_p, c_size_t, c_int]
@@ -243,8 +240,9 @@ CSV_WAYS = ("portable", "sse2", "avx512")   # hk_format.c's ways to the same tex
 class CsvFormatter:
     """Writes CSV lines 'time,v1,...' with 17 significant digits (exact round trip), formatted
     in C block by block into a buffer of BLOCK bytes kept between calls (it stays in the
-    cache, a chunk's text would not); `widest`: the widest of CSV_WAYS to take (None: the
-    fastest this kernel and processor have)."""
+    cache, a chunk's text would not); `widest`: None for the fastest way this kernel and
+    processor have, or one of CSV_WAYS below 'avx512' for the build's one-value way (SSE2 or
+    portable: which of the two is fixed when the kernel is compiled)."""
     BLOCK = 1 << 18
 
     def __init__(self, widest: str | None = None) -> None:
