@@ -395,11 +395,13 @@ def _run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--iterate", action="append", default=[], metavar="CONN",
                    help="iterative coupling: iterate these connections instead (patterns as "
                    "for --delay); repeatable")
-    p.add_argument("--tolerance", type=float, default=1e-8, help="iterative coupling: "
-                   "converged when every residual is at most this fraction of its connection's "
-                   "largest magnitude so far (default 1e-8)")
-    p.add_argument("--max-iterations", type=int, default=50, help="iterative coupling: "
-                   "iterations a step may take before the run stops (default 50)")
+    p.add_argument("--tolerance", type=float, default=defaults.TOLERANCE,
+                   help="iterative coupling: converged when every residual is at most this "
+                   "fraction of its connection's largest magnitude so far (default "
+                   f"{defaults.TOLERANCE:g})")
+    p.add_argument("--max-iterations", type=int, default=defaults.MAX_ITERATIONS,
+                   help="iterative coupling: iterations a step may take before the run stops "
+                   f"(default {defaults.MAX_ITERATIONS})")
     p.add_argument("--engine", choices=ENGINES, default=None, help="the stepping loop: "
                    "the C kernel (default) or the Python reference loop (bit-identical "
                    "results, about 20 times slower; the default for --coupling iterative, "

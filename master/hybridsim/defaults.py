@@ -16,6 +16,8 @@ in `hybridsim.paper`.
 | `COUPLINGS` | midpoint, hold | `CompareSettings.coupling`, `compare --coupling` (ditto) |
 | `COUPLING_MODES` | explicit, iterative | `Settings.coupling`, `run --coupling` (ditto) |
 | `PACING_MODES` | spin, sleep | `Settings.pacing`, `run --pacing` (ditto) |
+| `TOLERANCE` | 1e-8 | `Settings.tolerance`, `run --tolerance` (iterative coupling) |
+| `MAX_ITERATIONS` | 50 | `Settings.max_iterations`, `run --max-iterations` |
 | `CRITICAL_DELAY_STOP_TIME` | 20 s | `critical-delay --stop-time` |
 | `CRITICAL_DELAY_MAX` | 0.5 s | `critical-delay --max-delay` |
 | `CRITICAL_DELAY_RESOLUTION` | 2e-3 | `critical-delay --resolution` (bracket width / its top) |
@@ -26,7 +28,8 @@ from typing import Final
 
 __all__ = ["STEP", "DIVERGENCE_BOUND", "ALGORITHM", "ENGINE", "FALLBACK_STOP_TIME",
            "MAST_MODES", "COUPLINGS", "COMPARE_STEP", "COMPARE_STOP_TIME", "COUPLING_MODES",
-           "PACING_MODES", "CRITICAL_DELAY_STOP_TIME", "CRITICAL_DELAY_MAX", "CRITICAL_DELAY_RESOLUTION"]
+           "PACING_MODES", "TOLERANCE", "MAX_ITERATIONS", "CRITICAL_DELAY_STOP_TIME",
+           "CRITICAL_DELAY_MAX", "CRITICAL_DELAY_RESOLUTION"]
 
 #: A run's communication step [s].
 STEP: Final = 1e-3
@@ -54,6 +57,10 @@ COUPLING_MODES: Final = ("explicit", "iterative")
 #: under SCHED_FIFO only where the kernel's real-time throttle is off), or asleep under
 #: SCHED_FIFO where allowed, spinning the last 30 us (200 us without it).
 PACING_MODES: Final = ("spin", "sleep")
+#: Iterative coupling: converged when every residual, scaled by its connection's largest
+#: magnitude so far, is at most TOLERANCE; at most MAX_ITERATIONS iterations a step.
+TOLERANCE: Final = 1e-8
+MAX_ITERATIONS: Final = 50
 #: `critical-delay`: simulated time of each run [s] (the growth is fitted over its second
 #: half), the largest delay searched [s], and the bracket's width as a fraction of its top.
 CRITICAL_DELAY_STOP_TIME: Final = 20.0

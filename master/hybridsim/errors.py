@@ -35,7 +35,8 @@ class AlgebraicLoopError(HybridsimError):
     def __init__(self, cycle: list[str]) -> None:
         super().__init__(
             "algebraic loop: " + " -> ".join(cycle) + " (every link has direct feedthrough; "
-            "the master does not iterate: give one connection a delay of at least one "
+            "the master does not iterate on algebraic loops, not even with iterative coupling: "
+            "give one connection a delay of at least one "
             "communication step with --delay, or change a unit so it has no feedthrough)")
         self.cycle = cycle
 

@@ -32,19 +32,16 @@ class Unit:
         exponents: dict[str, int] = {}
         factor, offset = 1.0, 0.0
         for key, text in attributes.items():
+            if key not in BASE_UNITS and key not in ("factor", "offset"):
+                raise UnitError(f"unit '{name}': unknown base unit attribute '{key}'")
             try:
                 if key == "factor":
                     factor = float(text)
                 elif key == "offset":
                     offset = float(text)
-                elif key in BASE_UNITS:
-                    if int(text):
-                        exponents[key] = int(text)
-                else:
-                    raise UnitError(f"unit '{name}': unknown base unit attribute '{key}'")
-            except ValueError as e:
-                if isinstance(e, UnitError):
-                    raise
+                elif int(text):
+                    exponents[key] = int(text)
+            except ValueError:
                 raise UnitError(f"unit '{name}': {key}={text!r} is not a number") from None
         if not (factor != 0 and abs(factor) < float("inf") and abs(offset) < float("inf")):
             raise UnitError(f"unit '{name}': factor {factor:g} and offset {offset:g} must be "

@@ -4,9 +4,10 @@ An algorithm has three parts (as in libcosim): `setup` (build the exchanges once
 `initialize` (consistent inputs at the start time) and `do_step` (advance every component from
 t to t + h). Time is always t0 + k h, computed by the caller, never accumulated.
 
-Both are written as programmes, lists of operations (`Op`): step a component, transfer an
-exchange, record an exchange's sources into its delay lines, each at t or at t + h. This
-module's `run_ops` interprets them (the reference); the C kernel runs the same programmes.
+Jacobi and Gauss-Seidel are written as programmes, lists of operations (`Op`): step a
+component, transfer an exchange, record an exchange's sources into its delay lines, each at t
+or at t + h. This module's `run_ops` interprets them (the reference); the C kernel runs the
+same programmes.
 
 * `Jacobi`: at each communication point all connection values are resolved in dependency
   order (outputs with direct feedthrough after the inputs they depend on), then every component
@@ -14,6 +15,8 @@ module's `run_ops` interprets them (the reference); the C kernel runs the same p
   middle of the step.
 * `GaussSeidel`: components step one after the other in an order from the dependency graph;
   each takes its inputs from components already advanced to t + h, where there are such.
+* `Iterative`: Jacobi steps repeated with every FMU rolled back until the coupling converges
+  (strong coupling); Python loop only, the C kernel refuses it.
 """
 from __future__ import annotations
 
@@ -64,7 +67,6 @@ class Algorithm(ABC):
         self.links = list(links)
         self.bound = bound
         self.exchanges: list[Exchange] = []
-        self.position: dict[int, tuple[Exchange, int]] = {}   # connection -> its exchange
         feedthrough = {n: c.feedthrough for n, c in components.items()}
         present = [i for i, l in enumerate(links) if not l.from_past]
         past = [i for i, l in enumerate(links) if l.from_past]
@@ -80,8 +82,6 @@ class Algorithm(ABC):
         ex = Exchange([self.connections[i] for i in indices], [self.links[i] for i in indices],
                       self.components, self.bound)
         self.exchanges.append(ex)
-        for j, i in enumerate(indices):
-            self.position[i] = (ex, j)
         return ex
 
     def _resolve(self, when: int) -> list[Op]:
@@ -142,9 +142,9 @@ class Iterative(Jacobi):
 
     The iterated connections (`iterated`) are those whose source output has direct
     feedthrough from an input that a connection feeds (a force, a floor acceleration): their
-    value over the step depends on the step itself. The others carry values that the components' states at t fix
-    (a floor position and velocity, which the seat takes as the start of its base motion) and
-    keep them. For an iterated connection the value held over [t, t + h] is the fixed point
+    value over the step depends on the step itself. The others carry values that the
+    components' states at t fix (a floor position and velocity, which the seat takes as the
+    start of its base motion) and keep them. For an iterated connection the value held over [t, t + h] is the fixed point
     u = (v(t) + v(t + h; u)) / 2, the mean of its values at the two ends of the step
     (trapezoidal, second order), with v(t + h; u) what the connection carries after the step
     taken with u. It is found by fixed-point iteration with Aitken's dynamic relaxation
@@ -155,13 +155,14 @@ class Iterative(Jacobi):
     name = "iterative"
     theta = 0.5     # weight of the step's end value in the held value: trapezoidal
 
-    def __init__(self, tolerance: float = 1e-8, max_iterations: int = 50,
+    def __init__(self, tolerance: float, max_iterations: int,
                  iterated: Sequence[int] | None = None) -> None:
         self.tolerance, self.max_iterations = tolerance, max_iterations
         self._iterated = iterated
 
     def setup(self, components: dict[str, FMUComponent], connections: Sequence[Connection],
               links: Sequence[Link], bound: float) -> None:
+        self._position: dict[int, tuple[Exchange, int]] = {}   # connection -> its exchange
         super().setup(components, connections, links, bound)
         if self._iterated is None:
             fed = {(c.end_element, c.end_connector) for c in connections}
@@ -171,6 +172,7 @@ class Iterative(Jacobi):
         else:
             chosen = list(self._iterated)
         self.iterated = [i for i in chosen if not links[i].from_past]  # the past is fixed
+        self._sources = [self._position[i] for i in self.iterated]
         by_target: dict[str, list[int]] = {}
         for i in self.iterated:
             by_target.setdefault(connections[i].end_element, []).append(i)
@@ -180,8 +182,14 @@ class Iterative(Jacobi):
         self._omega = 0.5
         self.counts: list[int] = []
 
+    def _exchange(self, indices: Sequence[int]) -> Exchange:
+        ex = super()._exchange(indices)
+        for j, i in enumerate(indices):
+            self._position[i] = (ex, j)
+        return ex
+
     def _values(self) -> np.ndarray:
-        return np.array([self.position[i][0]._out[self.position[i][1]] for i in self.iterated])
+        return np.array([ex._out[j] for ex, j in self._sources])
 
     def do_step(self, t: float, h: float) -> None:
         if not self.iterated:

@@ -47,8 +47,8 @@ RT_PRIORITY = 20               # SCHED_FIFO priority of a paced run (1-99; IRQ t
 
 @dataclass
 class Settings:
-    """What defines a run; every field has a command-line option of the same name (errors
-    name the field, the command line shows its option)."""
+    """What defines a run; every field but start_time has a command-line option of the same
+    name (errors name the field, the command line shows its option)."""
     step: float = defaults.STEP
     stop_time: float | None = None           # default: the SSD's DefaultExperiment, else 1 s
     start_time: float | None = None
@@ -65,8 +65,8 @@ class Settings:
     divergence_bound: float = defaults.DIVERGENCE_BOUND
     coupling: str = COUPLING_MODES[0]        # or "iterative": steps repeated with rollback
     iterate: list[str] | None = None         # iterated connection patterns; None: feedthrough
-    tolerance: float = 1e-8                  # of the iteration, on residuals scaled per signal
-    max_iterations: int = 50
+    tolerance: float = defaults.TOLERANCE    # of the iteration, on residuals scaled per signal
+    max_iterations: int = defaults.MAX_ITERATIONS
 
     def check(self) -> None:
         """Refuses the values that no system can run with (before anything is opened)."""
@@ -87,6 +87,22 @@ class Settings:
         if not (self.divergence_bound > 0 and math.isfinite(self.divergence_bound)):
             raise ConfigurationError(f"must be a positive, finite magnitude (got "
                                      f"{self.divergence_bound})", "divergence_bound")
+        if self.coupling not in COUPLING_MODES:
+            raise ConfigurationError(f"'{self.coupling}': use one of "
+                                     f"{', '.join(COUPLING_MODES)}", "coupling")
+        if self.iterate is not None and self.coupling != "iterative":
+            raise ConfigurationError("names the connections of iterative coupling: set "
+                                     "coupling to 'iterative'", "iterate")
+        if self.coupling == "iterative":
+            if self.algorithm != "jacobi":
+                raise ConfigurationError("iterative coupling repeats the Jacobi step: set "
+                                         "algorithm to 'jacobi'", "coupling")
+            if not (self.tolerance > 0 and math.isfinite(self.tolerance)):
+                raise ConfigurationError(f"must be a positive number (got {self.tolerance})",
+                                         "tolerance")
+            if self.max_iterations < 1:
+                raise ConfigurationError(f"must be at least 1 (got {self.max_iterations})",
+                                         "max_iterations")
 
 
 @dataclass
@@ -349,9 +365,6 @@ class Simulation:
                 comp[i] = s.compensation[pattern]
         self._iterated = None
         if s.iterate is not None:
-            if s.coupling != "iterative":
-                raise ConfigurationError("names the connections of iterative coupling: set "
-                                         "coupling to 'iterative'", "iterate")
             self._iterated = sorted({i for idx in self._match("iterate", s.iterate).values()
                                      for i in idx})
         links = []
@@ -362,20 +375,8 @@ class Simulation:
 
     def _make_algorithm(self) -> Algorithm:
         s = self.settings
-        if s.coupling not in COUPLING_MODES:
-            raise ConfigurationError(f"'{s.coupling}': use one of {', '.join(COUPLING_MODES)}",
-                                     "coupling")
         if s.coupling == "explicit":
             return make_algorithm(s.algorithm)
-        if s.algorithm != "jacobi":
-            raise ConfigurationError("iterative coupling repeats the Jacobi step: set algorithm "
-                                     "to 'jacobi'", "coupling")
-        if not (s.tolerance > 0 and math.isfinite(s.tolerance)):
-            raise ConfigurationError(f"must be a positive number (got {s.tolerance})",
-                                     "tolerance")
-        if s.max_iterations < 1:
-            raise ConfigurationError(f"must be at least 1 (got {s.max_iterations})",
-                                     "max_iterations")
         for name, comp in self.components.items():
             if not comp.model_description.coSimulation.canGetAndSetFMUstate:
                 raise ConfigurationError(f"rolls the FMUs back to their state at each step; "
@@ -430,7 +431,6 @@ class Simulation:
         for name, items in self.parameter_values().items():
             self.components[name].initialize(self.t0, items)
         self.links = self._make_links()   # fresh delay lines and compensators for every run
-        self.algorithm = self._make_algorithm()
         self.algorithm.setup(self.components, self.system.connections, self.links,
                              s.divergence_bound)
         names = self.recorded_names()
