@@ -188,6 +188,24 @@ def test_bad_options_get_a_clear_message(tmp_path, args, message):
     assert message in out.stderr
 
 
+def test_the_parser_names_the_registries_without_importing_them():
+    """The command line's choices come from hybridsim.defaults, so that building the parser
+    (every command, --version, --help) loads neither numpy nor fmpy; they must be the keys
+    of the registries the library uses."""
+    from hybridsim import defaults
+    from hybridsim.cosim.algorithms import ALGORITHMS
+    from hybridsim.cosim.compensation import COMPENSATORS
+    from hybridsim.cosim.simulation import ENGINES
+    assert defaults.ALGORITHMS == tuple(ALGORITHMS) and defaults.ALGORITHM in ALGORITHMS
+    assert defaults.COMPENSATION_METHODS == tuple(COMPENSATORS)
+    assert defaults.ENGINES == ENGINES and defaults.ENGINE == ENGINES[0]
+    code = ("import sys; from hybridsim.cli import build_parser; build_parser(); "
+            "print(sorted({'numpy', 'fmpy'} & set(sys.modules)))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == "[]"
+
+
 def test_unknown_algorithm_is_refused_by_the_parser():
     out = hybridsim("run", str(ANALOGUE), "--algorithm", "newton")
     assert out.returncode == 2 and "invalid choice: 'newton'" in out.stderr

@@ -63,5 +63,5 @@ def test_table_of_defaults_states_the_defaults():
         if isinstance(value, tuple):
             continue
         number = rows[name].split()[0]
-        assert (float(number) == value if isinstance(value, float) else number == value), \
+        assert (float(number) == value if isinstance(value, (int, float)) else number == value), \
             f"hybridsim.defaults: the table says {name} = {rows[name]}, the code {value!r}"

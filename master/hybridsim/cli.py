@@ -88,21 +88,33 @@ def _parameters(args: argparse.Namespace) -> dict[str, object]:
     return dict(_key_value(p, "--param") for p in args.param)
 
 
+def _listed(values: Sequence[object]) -> str:
+    return ", ".join(f"{v:g}" if isinstance(v, float) else str(v) for v in values)
+
+
+def _compensation(args: argparse.Namespace) -> dict[str, str]:
+    """--compensation CONN=METHOD options as a dict."""
+    return dict(_key_value(c, "--compensation") for c in args.compensation)
+
+
+def _parameter_sets(args: argparse.Namespace) -> list[tuple[str | None, Path]]:
+    """--parameter-set [COMPONENT=]FILE options as (component or None, file)."""
+    out = []
+    for ps in args.parameter_set:
+        comp, sep, file = ps.rpartition("=")
+        out.append((comp if sep else None, Path(file)))
+    return out
+
+
 def _settings(args: argparse.Namespace):  # noqa: ANN202
     from hybridsim.cosim import Settings
     delays = {}
     for d in args.delay:
         k, v = _key_value(d, "--delay")
         delays[k] = _seconds(v, f"--delay {d}")
-    compensation = dict(_key_value(c, "--compensation") for c in args.compensation)
-    params = _parameters(args)
-    psets = []
-    for ps in args.parameter_set:
-        comp, sep, file = ps.rpartition("=")
-        psets.append((comp if sep else None, Path(file)))
     return Settings(step=args.step, stop_time=args.stop_time, algorithm=args.algorithm,
-                    delays=delays, compensation=compensation, parameters=params,
-                    parameter_sets=psets, record=args.record or None,
+                    delays=delays, compensation=_compensation(args), parameters=_parameters(args),
+                    parameter_sets=_parameter_sets(args), record=args.record or None,
                     record_every=args.record_every, realtime=args.realtime, pacing=args.pacing,
                     divergence_bound=args.divergence_bound, coupling=args.coupling,
                     iterate=args.iterate or None, tolerance=args.tolerance,
@@ -242,7 +254,7 @@ def _compare_one(settings, args: argparse.Namespace):
 
 def cmd_compare(args: argparse.Namespace) -> int:
     from hybridsim.compare import CompareSettings
-    compensation = dict(_key_value(c, "--compensation") for c in args.compensation)
+    compensation = _compensation(args)
     failed = False
     for f in args.frequency:
         c = _compare_one(CompareSettings(frequency=f, amplitude=args.amplitude, mast=args.mast,
@@ -305,23 +317,16 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
-def _parameter_sets(args: argparse.Namespace) -> list[tuple[str | None, Path]]:
-    out = []
-    for ps in args.parameter_set:
-        comp, sep, file = ps.rpartition("=")
-        out.append((comp if sep else None, Path(file)))
-    return out
-
-
 def cmd_critical_delay(args: argparse.Namespace) -> int:
+    from hybridsim.atomic import check_target
     from hybridsim.critical_delay import (CriticalDelaySettings, find_critical_delay,
                                           format_outcome, write_outcome)
     from hybridsim.cosim.simulation import format_matches
-    if args.output and not args.output.endswith(".json"):
-        raise ConfigurationError(f"--output {args.output}: write a .json file")
+    if args.output:   # refused before a search that takes minutes
+        check_target(args.output, "output", (".json",))
     cds = CriticalDelaySettings(
         connections=tuple(args.connections), step=args.step, stop_time=args.stop_time,
-        compensation=dict(_key_value(c, "--compensation") for c in args.compensation),
+        compensation=_compensation(args),
         parameters=_parameters(args), parameter_sets=tuple(_parameter_sets(args)),
         max_delay=args.max_delay, resolution=args.resolution)
     outcome = find_critical_delay(Path(args.ssp), cds, _search_path(args),
@@ -341,23 +346,20 @@ def cmd_weightings(args: argparse.Namespace) -> int:
 
 
 def _run_options(p: argparse.ArgumentParser) -> None:
-    # the choices are the library's registries (importing them loads fmpy and numpy)
-    from hybridsim.cosim.algorithms import ALGORITHMS
-    from hybridsim.cosim.compensation import COMPENSATORS
-    from hybridsim.cosim.simulation import ENGINES
     p.add_argument("ssp", help="the system: an .ssp archive or an .ssd file")
     p.add_argument("--stop-time", type=float, help="end time in s (default: the SSD's "
                    f"DefaultExperiment stopTime, else {defaults.FALLBACK_STOP_TIME:g})")
     p.add_argument("--step", type=float, default=defaults.STEP, help="communication step h "
                    f"in s (default {defaults.STEP:g})")
-    p.add_argument("--algorithm", choices=tuple(ALGORITHMS), default=defaults.ALGORITHM,
+    p.add_argument("--algorithm", choices=defaults.ALGORITHMS, default=defaults.ALGORITHM,
                    help=f"how components are stepped (default {defaults.ALGORITHM})")
     p.add_argument("--delay", action="append", default=[], metavar="CONN=SECONDS",
                    help="inject a loop delay on the connections matching CONN: a name such "
                    "as 'seat_pilot.base.F->airframe.pilot.F', or its end 'airframe.pilot.F', "
                    "glob patterns allowed ('airframe.*.F'); repeatable")
     p.add_argument("--compensation", action="append", default=[], metavar="CONN=METHOD",
-                   help=f"delay compensation: {', '.join(COMPENSATORS)} (polyN: polynomial "
+                   help="delay compensation: "
+                   f"{', '.join(defaults.COMPENSATION_METHODS)} (polyN: polynomial "
                    "extrapolation, Horiuchi 1999), optionally ':HORIZON' in s or in steps "
                    "(h/2, 3h; default: the connection's delay); repeatable")
     p.add_argument("--param", action="append", default=[], metavar="COMPONENT.VAR=VALUE",
@@ -402,7 +404,7 @@ def _run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-iterations", type=int, default=defaults.MAX_ITERATIONS,
                    help="iterative coupling: iterations a step may take before the run stops "
                    f"(default {defaults.MAX_ITERATIONS})")
-    p.add_argument("--engine", choices=ENGINES, default=None, help="the stepping loop: "
+    p.add_argument("--engine", choices=defaults.ENGINES, default=None, help="the stepping loop: "
                    "the C kernel (default) or the Python reference loop (bit-identical "
                    "results, about 20 times slower; the default for --coupling iterative, "
                    "which the kernel does not do)")
@@ -471,12 +473,15 @@ def build_parser() -> argparse.ArgumentParser:
                     "airframe, 'seat_pilot.base.*' the floor motion into the seat), or "
                     "'SOURCE->TARGET' both ends; repeatable")
     sw.add_argument("--step", type=float, action="append", help="communication step in s "
-                    "(repeatable; default 1e-3, 5e-4, 2.5e-4)")
+                    f"(repeatable; default {_listed(defaults.SWEEP_STEPS)})")
     sw.add_argument("--delay", type=float, action="append", help="loop delay in s "
-                    "(repeatable; default 0, 1e-3, 2e-3)")
-    sw.add_argument("--compensation", action="append", help="none, poly1, poly2, poly3, "
-                    "optionally ':HORIZON' (repeatable; default none, poly1, poly2)")
-    sw.add_argument("--stop-time", type=float, default=2.0, help="simulated time in s")
+                    f"(repeatable; default {_listed(defaults.SWEEP_DELAYS)})")
+    sw.add_argument("--compensation", action="append",
+                    help=f"{', '.join(defaults.COMPENSATION_METHODS)}, optionally "
+                    "':HORIZON' (repeatable; default "
+                    f"{_listed(defaults.SWEEP_COMPENSATIONS)})")
+    sw.add_argument("--stop-time", type=float, default=defaults.SWEEP_STOP_TIME,
+                    help=f"simulated time in s (default {defaults.SWEEP_STOP_TIME:g})")
     sw.add_argument("--record", action="append", required=True, metavar="PATTERN",
                     help="the signals compared with the reference (glob, repeatable)")
     sw.add_argument("--param", action="append", default=[], metavar="COMPONENT.VAR=VALUE",

@@ -27,7 +27,7 @@ from hybridsim.atomic import atomic_open
 from hybridsim.cosim import Settings, Simulation
 from hybridsim.cosim.simulation import Matches, Result, connection_ends
 from hybridsim.defaults import (CRITICAL_DELAY_MAX, CRITICAL_DELAY_RESOLUTION,
-                                CRITICAL_DELAY_STOP_TIME)
+                                CRITICAL_DELAY_STOP_TIME, STEP)
 from hybridsim.errors import ConfigurationError
 from hybridsim.growth import TRANSIENT, Growth, growth
 from hybridsim.ssp.reader import open_system
@@ -40,7 +40,7 @@ __all__ = ["CriticalDelaySettings", "Trial", "Outcome", "find_critical_delay", "
 class CriticalDelaySettings:
     """What `critical-delay` varies and how it judges growth."""
     connections: tuple[str, ...]                 # patterns of the delayed connections
-    step: float = 1e-3
+    step: float = STEP
     stop_time: float = CRITICAL_DELAY_STOP_TIME
     compensation: Mapping[str, str] = field(default_factory=dict)   # pattern -> method
     parameters: Mapping[str, object] = field(default_factory=dict)

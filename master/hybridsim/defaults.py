@@ -8,7 +8,10 @@ in `hybridsim.paper`.
 | `STEP` | 1e-3 s | `Settings.step`, `run --step`, `critical-delay --step` |
 | `DIVERGENCE_BOUND` | 1e6 | `Settings.divergence_bound`, `run --divergence-bound` |
 | `ALGORITHM` | jacobi | `Settings.algorithm`, `run --algorithm` |
+| `ALGORITHMS` | jacobi, gauss-seidel | `run --algorithm` (`algorithms.ALGORITHMS`' keys) |
 | `ENGINE` | kernel | `Simulation.run(engine=)`, `run --engine` |
+| `ENGINES` | kernel, python | `Simulation.run(engine=)`, `run --engine` |
+| `COMPENSATION_METHODS` | none, hold, poly1-3 | `run --compensation` (`COMPENSATORS`' keys) |
 | `FALLBACK_STOP_TIME` | 1 s | a run of an SSD without a DefaultExperiment stop time |
 | `COMPARE_STEP` | 1e-4 s | `CompareSettings.step`, `compare --step`, `demo --step` |
 | `COMPARE_STOP_TIME` | 6 s | `CompareSettings.stop_time`, `compare --stop-time`, SSD stopTime |
@@ -18,6 +21,10 @@ in `hybridsim.paper`.
 | `PACING_MODES` | spin, sleep | `Settings.pacing`, `run --pacing` (ditto) |
 | `TOLERANCE` | 1e-8 | `Settings.tolerance`, `run --tolerance` (iterative coupling) |
 | `MAX_ITERATIONS` | 50 | `Settings.max_iterations`, `run --max-iterations` |
+| `SWEEP_STEPS` | 1e-3, 5e-4, 2.5e-4 s | `SweepSettings.steps`, `sweep --step` |
+| `SWEEP_DELAYS` | 0, 1e-3, 2e-3 s | `SweepSettings.delays`, `sweep --delay` |
+| `SWEEP_COMPENSATIONS` | none, poly1, poly2 | `SweepSettings.compensations`, `--compensation` |
+| `SWEEP_STOP_TIME` | 2 s | `SweepSettings.stop_time`, `sweep --stop-time` |
 | `CRITICAL_DELAY_STOP_TIME` | 20 s | `critical-delay --stop-time` |
 | `CRITICAL_DELAY_MAX` | 0.5 s | `critical-delay --max-delay` |
 | `CRITICAL_DELAY_RESOLUTION` | 2e-3 | `critical-delay --resolution` (bracket width / its top) |
@@ -26,19 +33,26 @@ from __future__ import annotations
 
 from typing import Final
 
-__all__ = ["STEP", "DIVERGENCE_BOUND", "ALGORITHM", "ENGINE", "FALLBACK_STOP_TIME",
+__all__ = ["STEP", "DIVERGENCE_BOUND", "ALGORITHM", "ALGORITHMS", "ENGINE", "ENGINES",
+           "COMPENSATION_METHODS", "FALLBACK_STOP_TIME",
            "MAST_MODES", "COUPLINGS", "COMPARE_STEP", "COMPARE_STOP_TIME", "COUPLING_MODES",
-           "PACING_MODES", "TOLERANCE", "MAX_ITERATIONS", "CRITICAL_DELAY_STOP_TIME",
+           "PACING_MODES", "TOLERANCE", "MAX_ITERATIONS", "SWEEP_STEPS", "SWEEP_DELAYS",
+           "SWEEP_COMPENSATIONS", "SWEEP_STOP_TIME", "CRITICAL_DELAY_STOP_TIME",
            "CRITICAL_DELAY_MAX", "CRITICAL_DELAY_RESOLUTION"]
 
 #: A run's communication step [s].
 STEP: Final = 1e-3
 #: A run stops (keeping its results) when a connection value passes this magnitude.
 DIVERGENCE_BOUND: Final = 1e6
-#: How the components are stepped (`hybridsim.cosim.algorithms.ALGORITHMS`).
+#: How the components are stepped: the default and the names of
+#: `hybridsim.cosim.algorithms.ALGORITHMS` (here, so that the command line need not import it).
 ALGORITHM: Final = "jacobi"
-#: The stepping loop (`hybridsim.cosim.simulation.ENGINES`).
+ALGORITHMS: Final = ("jacobi", "gauss-seidel")
+#: The stepping loop: the C kernel or the Python reference loop; the default.
+ENGINES: Final = ("kernel", "python")
 ENGINE: Final = "kernel"
+#: The names of `hybridsim.cosim.compensation.COMPENSATORS`.
+COMPENSATION_METHODS: Final = ("none", "hold", "poly1", "poly2", "poly3")
 #: The stop time [s] of a run whose SSD has no DefaultExperiment stop time.
 FALLBACK_STOP_TIME: Final = 1.0
 #: What stands between floor and seat in `compare`: the rig model, an ideal rig, nothing.
@@ -61,6 +75,12 @@ PACING_MODES: Final = ("spin", "sleep")
 #: magnitude so far, is at most TOLERANCE; at most MAX_ITERATIONS iterations a step.
 TOLERANCE: Final = 1e-8
 MAX_ITERATIONS: Final = 50
+#: `sweep`'s grid (communication steps [s], loop delays [s], compensations) and the
+#: simulated time of each case [s].
+SWEEP_STEPS: Final = (1e-3, 5e-4, 2.5e-4)
+SWEEP_DELAYS: Final = (0.0, 1e-3, 2e-3)
+SWEEP_COMPENSATIONS: Final = ("none", "poly1", "poly2")
+SWEEP_STOP_TIME: Final = 2.0
 #: `critical-delay`: simulated time of each run [s] (the growth is fitted over its second
 #: half), the largest delay searched [s], and the bracket's width as a fraction of its top.
 CRITICAL_DELAY_STOP_TIME: Final = 20.0

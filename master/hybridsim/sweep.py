@@ -31,6 +31,7 @@ import numpy as np
 from hybridsim.atomic import atomic_open
 from hybridsim.cosim import Settings, Simulation
 from hybridsim.cosim.simulation import Matches, Result
+from hybridsim.defaults import SWEEP_COMPENSATIONS, SWEEP_DELAYS, SWEEP_STEPS, SWEEP_STOP_TIME
 from hybridsim.errors import ConfigurationError
 from hybridsim.growth import TRANSIENT, growth
 from hybridsim.ssp.reader import open_system
@@ -45,10 +46,10 @@ class SweepSettings:
     """The grid and what every run shares."""
     connections: tuple[str, ...]               # patterns of the delayed, compensated connections
     record: tuple[str, ...]                    # the signals compared with the reference
-    steps: tuple[float, ...] = (1e-3, 5e-4, 2.5e-4)
-    delays: tuple[float, ...] = (0.0, 1e-3, 2e-3)
-    compensations: tuple[str, ...] = ("none", "poly1", "poly2")
-    stop_time: float = 2.0
+    steps: tuple[float, ...] = SWEEP_STEPS
+    delays: tuple[float, ...] = SWEEP_DELAYS
+    compensations: tuple[str, ...] = SWEEP_COMPENSATIONS
+    stop_time: float = SWEEP_STOP_TIME
     parameters: Mapping[str, object] = field(default_factory=dict)
     growth: float = 10.0                       # error factor past which a case is unstable
     transient: float = TRANSIENT

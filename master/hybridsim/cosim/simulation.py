@@ -37,7 +37,7 @@ __all__ = ["Settings", "Simulation", "Observer", "Result", "RealtimeStats", "mat
            "realtime_priority", "wants_fifo", "spin_time",
            "connection_ends", "format_matches", "Matches", "run_system", "ENGINES"]
 
-ENGINES = ("kernel", "python")   # the first is the default (hybridsim.defaults.ENGINE)
+ENGINES = defaults.ENGINES
 MAX_STEPS = 2 ** 40            # t0 + k h stays exact to far below h; 1e12 steps is years anyway
 MAX_DELAY_SAMPLES = 10 ** 7    # history kept per delayed connection: 80 MB
 CHUNK_STEPS = 4096             # steps per chunk between observer calls (about 1-20 ms)
