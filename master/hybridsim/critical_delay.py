@@ -22,6 +22,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Mapping, Sequence
 
+from hybridsim import paper
 from hybridsim.analysis import delay_stability as ds
 from hybridsim.atomic import atomic_open
 from hybridsim.cosim import Settings, Simulation
@@ -161,7 +162,7 @@ def analytic_reference(sim: Simulation) -> tuple[
     if len(comps) > 1 or (comps and set(n for p, names in sim.matched["compensation"].items()
                                         for n in names) != set(delayed)):
         return None, None, "the compensation must be one method on the delayed connections"
-    phi = modal.phi[0, 1 + ("pilot", "copilot", "pax1", "pax2").index(station)]
+    phi = modal.phi[0, 1 + paper.STATIONS.index(station)]
     loop = ds.two_dof_loop(1.0 / phi ** 2, _start(sim, f"{seat}.seat.m_frame"),
                            _start(sim, f"{seat}.seat.k_frame"),
                            _start(sim, f"{seat}.seat.c_frame"))

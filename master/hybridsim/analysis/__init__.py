@@ -17,4 +17,7 @@ loop_margins
 rig_loop
     The coupled loop with the rig model measured by co-simulation: stability, tracking error,
     accuracy against the ideal rig.
+delay_stability
+    The analytic critical delay of a two-DOF loop with a delayed, compensated coupling (the
+    reference of ``critical-delay`` and ``sweep``).
 """

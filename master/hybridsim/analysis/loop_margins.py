@@ -55,6 +55,7 @@ from hybridsim.analysis.rig_response import (NYQUIST_FRACTION, TWO_PORT_FREQS, T
                                              measure_two_port, parse_assignment, read_two_port)
 from hybridsim.analysis.seat_response import default_parameters, transfer_functions
 from hybridsim.errors import ConfigurationError
+from hybridsim.growth import free_response
 
 __all__ = ["PAPER_SEAT", "Crossover", "Margins", "LoopModel", "Analysis", "seat_parameters",
            "ats_coefficients", "frequency_grid", "margins", "analyse", "format_analysis",
@@ -162,9 +163,8 @@ class LoopModel:
             g = g * (a0 + 1j * 2 * np.pi * f * a1)
         return g
 
-    def loop(self, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``L(jw)`` at the frequencies ``f`` (Hz), shape (len(f), n, n), and the station-to-
-        station accelerance ``A`` there."""
+    def loop(self, f: np.ndarray) -> np.ndarray:
+        """``L(jw)`` at the frequencies ``f`` (Hz), shape (len(f), n, n)."""
         _, a_ss = accelerance(f, self.modal, self.zeta)
         idx = np.array(self.stations)
         a_ss = a_ss[:, idx][:, :, idx]
@@ -177,7 +177,7 @@ class LoopModel:
             if self.coupling == "midpoint":
                 h *= 1.5 - 0.5 * e
         d = d * h * np.exp(-jw * self.delay)
-        return a_ss * d[:, None, None], a_ss
+        return a_ss * d[:, None, None]
 
 
 @dataclass(frozen=True)
@@ -280,7 +280,7 @@ def analyse(model: LoopModel, fmin: float = 0.1, fmax: float = 1000.0,
             per_decade: int = 3000) -> Analysis:
     """Margins of the coupled loop (characteristic loci) and of each station alone."""
     f = frequency_grid(fmin, fmax, per_decade)
-    loop, _ = model.loop(f)
+    loop = model.loop(f)
     single = {STATIONS[s]: margins(f, loop[:, i:i + 1, i:i + 1])
               for i, s in enumerate(model.stations)}
     return Analysis(model, margins(f, loop), single)
@@ -383,12 +383,8 @@ def forced_residual(t: np.ndarray, a: np.ndarray, frequency: float,
     """What is left of ``a`` after a least-squares fit of a constant, a drift and the harmonics
     of ``frequency`` up to ``fmax`` (and below 0.4 times the sampling rate): the free response,
     since the rig's friction adds odd harmonics to the forced one."""
-    cols = [np.ones_like(t), t - t[0]]
     top = min(fmax, 0.4 / np.median(np.diff(t)))
-    for k in range(1, max(1, int(top / frequency)) + 1):
-        cols += [np.sin(2 * np.pi * k * frequency * t), np.cos(2 * np.pi * k * frequency * t)]
-    basis = np.column_stack(cols)
-    return a - basis @ np.linalg.lstsq(basis, a, rcond=None)[0]
+    return free_response(t, a, [k * frequency for k in range(1, max(1, int(top / frequency)) + 1)])
 
 
 def _grows(t: np.ndarray, a: np.ndarray, frequency: float) -> tuple[bool, float]:

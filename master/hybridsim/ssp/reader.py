@@ -17,7 +17,7 @@ import contextlib
 import math
 import zipfile
 import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path, PurePosixPath
 from typing import Iterator, Sequence
@@ -333,15 +333,13 @@ def read_ssd(path: Path, search: Sequence[Path] = (), shown: str | None = None,
 def _prefixed(pset: ParameterSet, prefix: str) -> ParameterSet:
     if not prefix:
         return pset
-    return ParameterSet(pset.name, pset.file, tuple(
-        ParameterValue(prefix + p.name, p.type, p.value, p.unit, p.line)
-        for p in pset.parameters), pset.shown, pset.units)
+    return replace(pset, parameters=tuple(replace(p, name=prefix + p.name)
+                                          for p in pset.parameters))
 
 
 def _renamed(pset: ParameterSet, p: ParameterValue, name: str) -> ParameterSet:
     """A set of the one value p, under another name (a system-level binding's component)."""
-    return ParameterSet(pset.name, pset.file, (ParameterValue(name, p.type, p.value, p.unit,
-                                                              p.line),), pset.shown, pset.units)
+    return replace(pset, parameters=(replace(p, name=name),))
 
 
 @contextlib.contextmanager
