@@ -5,8 +5,11 @@
  *     q_i'' + 2 zeta w_i q_i' + w_i^2 q_i = g_i(t),
  *     g_i(t) = phi_hub,i (F0 sin(W t + psi) + hub.F_ext) + sum_S phi_S,i S.F,
  * with zeta = 0 for the rigid modes (w_i = 0). Floor motion at station S:
- *     S.z = sum_i phi_S,i q_i,  S.v = sum_i phi_S,i q_i',  S.a = sum_i phi_S,i q_i'',
- * where q_i'' is taken from the modal equation with the current inputs (direct feedthrough).
+ *     S.z = sum_i phi_S,i q_i + r_S hub.F,  S.v = sum_i phi_S,i q_i' + r_S hub.F',
+ *     S.a = sum_i phi_S,i q_i'' + r_S hub.F'',
+ * where q_i'' is taken from the modal equation with the current inputs (direct feedthrough)
+ * and r_S is the static compliance of the modes left out (the data's residual line; the rates
+ * of hub.F are those of its sine, the held F_ext has none).
  *
  * Integration over a communication step [t, t + h], exact for the Co-Simulation input semantics
  * (inputs held constant over the step) and for the built-in sine, for any h:
@@ -365,6 +368,10 @@ static fmi2Status check_restored(const UnitContext *ctx, const void *data, doubl
         if (!ok) return unit_refuse_state(ctx, "a mode of the airframe's modal data or its "
                                           "constants is not valid");
     }
+    for (s = 0; s < MODAL_N_STATIONS; s++)
+        if (!(fabs(d->residual[s]) <= MODAL_MAX_RESIDUAL))
+            return unit_refuse_state(ctx, "a residual compliance of the airframe's modal data "
+                                          "is not valid");
     if (m->Omega != TWO_PI * m->frequency || m->t != t || !(m->h_discrete >= 0) ||
         !isfinite(m->h_discrete))
         return unit_refuse_state(ctx, "the airframe's time, excitation or step is not valid");

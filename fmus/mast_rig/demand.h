@@ -3,8 +3,8 @@
  * A real rig gets a displacement demand at the rate of the numerical model and runs its
  * controller faster. The demand at a controller sample is the polynomial through the latest
  * demand samples, extrapolated (Horiuchi et al. 1999), and its derivatives are the ones the
- * feed-forward needs; the same is done for the load cell reading. A washout (second-order
- * Butterworth high-pass) can take the demand's drift out first. */
+ * feed-forward needs. A washout (second-order Butterworth high-pass) can take the demand's
+ * drift out first. Then the adaptive time-series compensation (Ats) shapes the command. */
 #ifndef MAST_DEMAND_H
 #define MAST_DEMAND_H
 
@@ -36,8 +36,6 @@ void washout_output(const Washout *w, double omega, const double x[4], double y[
 /* Advances the state by dt with the input given by the cubic x[0..3] about the start. */
 void washout_advance(Washout *w, double omega, const double x[4], double dt);
 
-#endif
-
 /* Adaptive time-series compensation after Chae, Kazemibidokhti and Ricles (2013), kept to the
  * amplitude and lead terms: the command is c = a0 x + a1 x' of the target x, with a0, a1 fitted
  * by least squares, weighted exponentially over the past, to c = a0 z + a1 z' of the measured
@@ -67,3 +65,5 @@ void ats_update(Ats *s, double lambda, double c, double z, double dz);
 /* The compensated command and its derivatives from the target's x[0..3] (the target's fourth
  * derivative taken as 0). */
 void ats_command(const Ats *s, const double x[4], double c[4]);
+
+#endif

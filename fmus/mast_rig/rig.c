@@ -8,7 +8,8 @@
  * sub-step; the grid itself never moves, so the results do not depend on the communication
  * step beyond the demand's sampling (see README.md). The controller samples at k Tc in
  * absolute time; a sample that falls on a communication point is taken at the start of the
- * next step, with that step's inputs. Within a step the demand is the constant-acceleration
+ * next step, with that step's inputs. Within a step the demand is, for the model-based scheme,
+ * the polynomial through the latest z_ref samples (demand.h), for pid_ff the constant-jerk
  * motion through (z_ref, v_ref, a_ref) given at its start. A sub-step is divided further
  * (deterministically) when the local stiffness estimate would put RK4 near its stability
  * limit, which happens only with the valve wide open into a nearly empty chamber. */
@@ -37,10 +38,10 @@ typedef struct {
     /* inputs */
     double z_ref, v_ref, a_ref, f_payload;
     /* outputs */
-    double z, v, a, f_load_cell_out, p_a, p_b, p_l, x_v, i_valve, z_dem_out, ats_gain, ats_lead;
+    double z, v, a, f_load_cell_out, p_a, p_b, p_l, x_v, i_valve, z_dem_out;
     /* derived at initialisation */
     HydDerived der;
-    double t0, tc, h_sub, alpha_d, alpha_p;
+    double t0, tc, h_sub, alpha_d, alpha_p, ats_lambda; /* lambda: ATS forgetting factor */
     /* states */
     HydState st;
     CtrlState cs;
@@ -91,7 +92,7 @@ static const UnitVariable VARIABLES[N_VARIABLES] = {
     [V_Z_REF] = {.name = "z_ref", .type = UNIT_REAL, IN(z_ref), .unit = "m",
                  .description = "demanded table displacement"},
     [V_V_REF] = {.name = "v_ref", .type = UNIT_REAL, IN(v_ref), .unit = "m/s",
-                 .description = "demanded table velocity (feed-forward; with a_ref it also shapes "
+                 .description = "demanded table velocity (pid_ff: feed-forward, and with a_ref "
                                 "the demand within a communication step)"},
     [V_A_REF] = {.name = "a_ref", .type = UNIT_REAL, IN(a_ref), .unit = "m/s2",
                  .description = "demanded table acceleration (feed-forward)"},
@@ -259,10 +260,10 @@ static const UnitVariable VARIABLES[N_VARIABLES] = {
                     .description = "model_based: memory (time constant of the exponential "
                                    "weighting) of the adaptive time-series compensation; 0: no "
                                    "adaptation (the coefficients stay ats_a0, ats_a1)"},
-    [V_ATS_GAIN] = {.name = "ats_gain", .type = UNIT_REAL, OUT(ats_gain), .start = 1,
+    [V_ATS_GAIN] = {.name = "ats_gain", .type = UNIT_REAL, OUT(ats.a[0]), .start = 1,
                     .description = "adaptive compensation: amplitude coefficient a0 of the "
                                    "command"},
-    [V_ATS_LEAD] = {.name = "ats_lead", .type = UNIT_REAL, OUT(ats_lead), .unit = "s",
+    [V_ATS_LEAD] = {.name = "ats_lead", .type = UNIT_REAL, OUT(ats.a[1]), .unit = "s",
                     .description = "adaptive compensation: lead coefficient a1 of the command"},
     [V_F_ATS] = {.name = "f_ats", .type = UNIT_REAL, PAR(f_ats), .unit = "Hz", .start = 40.0,
                  RANGE(0.1, 5e4),
@@ -388,9 +389,7 @@ static fmi2Status take_sample(MastRig *m, const UnitContext *ctx, double ts, dou
         e_pl = p_l_dem - (m->st.p_a - m->st.p_b);
         if (m->ats_time > 0 && m->hist_z.n == DEMAND_SAMPLES && !m->cs.saturated &&
             m->stop_side == 0)
-            ats_update(&m->ats, exp(-m->tc / m->ats_time), dem[0], m->st.z, m->st.v);
-        m->ats_gain = m->ats.a[0];
-        m->ats_lead = m->ats.a[1];
+            ats_update(&m->ats, m->ats_lambda, dem[0], m->st.z, m->st.v);
     } else {
         i_ff = m->ctl.kff_v * dem[1] + m->ctl.kff_a * dem[2];
     }
@@ -512,11 +511,10 @@ static fmi2Status initialize(const UnitContext *ctx, void *data, double t0) {
     m->h_sub = m->tc / m->n_substeps;
     m->alpha_d = exp(-TWO_PI * m->ctl.f_derivative * m->tc);
     m->alpha_p = exp(-TWO_PI * m->ctl.f_pl_rate * m->tc);
+    m->ats_lambda = m->ats_time > 0 ? exp(-m->tc / m->ats_time) : 0;
     m->warned_demand = m->warned_stop = m->logged_saturation = 0;
     memset(&m->hist_z, 0, sizeof m->hist_z);
-    ats_reset(&m->ats, m->f_ats, 1.0 / m->f_controller, m->ats_a0, m->ats_a1);
-    m->ats_gain = m->ats_a0;
-    m->ats_lead = m->ats_a1;
+    ats_reset(&m->ats, m->f_ats, m->tc, m->ats_a0, m->ats_a1);
     /* the washout's low-pass part at rest at the initial demand: the washed-out demand is 0 */
     m->washout.q = m->f_washout > 0 ? m->z_ref / pow(TWO_PI * m->f_washout, 2) : 0;
     m->washout.dq = 0;
@@ -543,7 +541,7 @@ static fmi2Status initialize(const UnitContext *ctx, void *data, double t0) {
     m->p_b = m->st.p_b;
     m->p_l = m->p_a - m->p_b;
     m->x_v = m->i_valve = 0;
-    m->z_dem_out = m->ideal ? m->z_ref : z_start;
+    m->z_dem_out = z_start; /* ideal: compute_outputs makes it z_ref */
     compute_outputs(m);
     if (m->f_load_cell > 0) {
         m->f_lc_state = m->f_payload - load_cell_inertia(m) * (m->ideal ? 0 : m->a);
@@ -625,7 +623,8 @@ static fmi2Status check_restored(const UnitContext *ctx, const void *data, doubl
     h_sub = tc / m->n_substeps;
     if (memcmp(&der, &m->der, sizeof der) != 0 || m->tc != tc || m->h_sub != h_sub ||
         m->alpha_d != exp(-TWO_PI * m->ctl.f_derivative * tc) ||
-        m->alpha_p != exp(-TWO_PI * m->ctl.f_pl_rate * tc))
+        m->alpha_p != exp(-TWO_PI * m->ctl.f_pl_rate * tc) ||
+        m->ats_lambda != (m->ats_time > 0 ? exp(-tc / m->ats_time) : 0))
         return unit_refuse_state(ctx, "the rig's derived quantities do not match its parameters");
     slack = 1e-6 * h_sub + 1e-9 * (1.0 + fabs(t));
     k = substeps_to(m, m->t_state); /* 1 between grid points j_next - 1 and j_next, 0 or 2 by
