@@ -20,3 +20,9 @@ def require_fmu(unit: str) -> Path:
         return fmu_harness.fmu_path(unit)
     except FileNotFoundError as e:
         pytest.fail(str(e), pytrace=False)
+
+
+def require_fmus(*units: str) -> None:
+    """require_fmu for each of these units."""
+    for unit in units:
+        require_fmu(unit)

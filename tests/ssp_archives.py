@@ -17,12 +17,22 @@ ANALOGUE = SSP_DIR / "two_dof_analogue.ssp"
 SSD = "SystemStructure.ssd"
 
 
+def archive(name: str) -> Path:
+    """A packed archive of build/ssp (or $HYBRIDSIM_SSP_DIR), or a test failure that says how
+    to build it."""
+    return _built(SSP_DIR / f"{name}.ssp")
+
+
+def _built(path: Path) -> Path:
+    if not path.is_file():
+        import pytest
+        pytest.fail(f"{path} is not built: run 'make ssp'", pytrace=False)
+    return path
+
+
 def members(archive: Path = ANALOGUE) -> dict[str, bytes]:
     """Member name -> bytes, in archive order."""
-    if not archive.is_file():
-        import pytest
-        pytest.fail(f"{archive} is not built: run 'make ssp'", pytrace=False)
-    with zipfile.ZipFile(archive) as zf:
+    with zipfile.ZipFile(_built(archive)) as zf:
         return {name: zf.read(name) for name in zf.namelist()}
 
 

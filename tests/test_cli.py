@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from lxml import etree
 
-from conftest import require_fmu
+from conftest import require_fmu, require_fmus
 from fmu_harness import FMU_DIR
 from hybridsim import ssp
 
@@ -29,8 +29,7 @@ def hybridsim(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
 
 @pytest.fixture(scope="module", autouse=True)
 def _fmus():
-    for unit in ("airframe_bo105", "seat_mannequin", "iso2631_meter"):
-        require_fmu(unit)
+    require_fmus("airframe_bo105", "seat_mannequin", "iso2631_meter")
 
 
 def read_csv(path: Path) -> tuple[list[str], np.ndarray]:

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import require_fmu
+from conftest import require_fmus
 from fmu_harness import FMU_DIR
 from hybridsim.critical_delay import CriticalDelaySettings, find_critical_delay
 from hybridsim.cosim.simulation import match_connections
@@ -29,8 +29,7 @@ FLOOR_MOTION = "seat_pilot.base.*"
 
 
 def critical(c: float, compensation: str | None = None):
-    for unit in ("airframe_bo105", "seat_mannequin", "iso2631_meter"):
-        require_fmu(unit)
+    require_fmus("airframe_bo105", "seat_mannequin", "iso2631_meter")
     cds = CriticalDelaySettings((FLOOR_MOTION,), step=1e-3, stop_time=20.0,
                                 compensation={FLOOR_MOTION: compensation} if compensation
                                 else {}, parameters={"seat_pilot.seat.c_frame": c})

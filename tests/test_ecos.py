@@ -31,7 +31,7 @@ import pytest
 
 from fmu_harness import ROOT
 from hybridsim import ecos
-from ssp_archives import SSP_DIR
+from ssp_archives import archive
 
 STEP, STEPS = 1e-3, 6000
 TOLERANCE = 1e-9
@@ -53,18 +53,11 @@ def hybridsim_run(archive: Path, out: Path) -> tuple[list[str], np.ndarray]:
     return rows[0].split(",")[1:], np.loadtxt(rows[1:], delimiter=",", ndmin=2)
 
 
-def _archive(name: str) -> Path:
-    path = SSP_DIR / f"{name}.ssp"
-    if not path.is_file():
-        pytest.fail(f"{path} is not built: run 'make ssp'", pytrace=False)
-    return path
-
-
 @pytest.mark.parametrize("name", ["two_dof_analogue_uncoupled", "uncoupled"])
 def test_ecos_reproduces_hybridsim_run(tmp_path, name):
-    archive = _archive(name)
-    names, ours = hybridsim_run(archive, tmp_path / "ours.csv")
-    t, theirs = ecos.run(archive, STEP, STEPS, names, tmp_path / "ecos.npz")
+    ssp = archive(name)
+    names, ours = hybridsim_run(ssp, tmp_path / "ours.csv")
+    t, theirs = ecos.run(ssp, STEP, STEPS, names, tmp_path / "ecos.npz")
     assert np.max(np.abs(t - ours[:, 0])) < 1e-11
     settled = t >= SETTLED_FROM
     worst: dict[str, tuple[float, str]] = {}
@@ -89,8 +82,8 @@ def test_ecos_reproduces_hybridsim_run(tmp_path, name):
 def test_ecos_without_the_set_name_runs_the_units_defaults(tmp_path):
     """The issue's reproducer: without a name Ecos applies no parameter set, so the analogue
     runs the Bo-105 airframe and the default seat (a_w_rms 0.2019 against 0.1300 m/s2)."""
-    archive = _archive("two_dof_analogue_uncoupled")
+    ssp = archive("two_dof_analogue_uncoupled")
     record = ["meter_pilot.a_w_rms"]
-    _, named = ecos.run(archive, STEP, STEPS, record, tmp_path / "named.npz")
-    _, plain = ecos.run(archive, STEP, STEPS, record, tmp_path / "plain.npz", parameter_set=None)
+    _, named = ecos.run(ssp, STEP, STEPS, record, tmp_path / "named.npz")
+    _, plain = ecos.run(ssp, STEP, STEPS, record, tmp_path / "plain.npz", parameter_set=None)
     assert abs(plain[-1, 0] / named[-1, 0] - 1) > 0.2

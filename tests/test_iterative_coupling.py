@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from conftest import require_fmu
+from conftest import require_fmus
 from fmu_harness import FMU_DIR
 from hybridsim.cosim import Settings, run_system
 from hybridsim.errors import ConfigurationError
@@ -28,8 +28,7 @@ RECORD = ["airframe.pilot.z", "seat_pilot.base.F"]
 
 
 def run(h: float, **settings):
-    for unit in ("airframe_bo105", "seat_mannequin", "iso2631_meter"):
-        require_fmu(unit)
+    require_fmus("airframe_bo105", "seat_mannequin", "iso2631_meter")
     return run_system(ANALOGUE, Settings(step=h, stop_time=4.0, parameters=PARAMS,
                                          record=RECORD, **settings), SEARCH)
 

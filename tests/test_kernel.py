@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import require_fmu
+from conftest import require_fmus
 from fmu_harness import FMU_DIR
 from hybridsim.cosim import Settings, run_system
 from hybridsim.cosim.kernel import csv_widest, format_csv
@@ -39,8 +39,7 @@ VARIANTS = {
 
 @pytest.fixture(scope="module", autouse=True)
 def _fmus():
-    for unit in ("airframe_bo105", "seat_mannequin", "iso2631_meter", "mast_rig"):
-        require_fmu(unit)
+    require_fmus("airframe_bo105", "seat_mannequin", "iso2631_meter", "mast_rig")
 
 
 def both(topology: str, **settings) -> tuple:

@@ -12,13 +12,13 @@ import math
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from conftest import require_fmu
+from conftest import require_fmu, require_fmus
 from fmu_harness import FMU_DIR, ROOT
+from ssp_archives import archive
 
 try:
     from hybridsim.analysis import loop_margins as lm
@@ -28,7 +28,6 @@ except ImportError:  # not installed: use the work tree
 from hybridsim.analysis.coupled_frf import ModalData
 from hybridsim.analysis.rig_response import TwoPort
 
-SSP_DIR = ROOT / "build" / "ssp"
 M_AIRFRAME, M_SEAT, K_SEAT = 2500.0, 125.0, 22600.0  # the two-DOF analogue (ssp/README.md)
 
 
@@ -150,9 +149,7 @@ def test_two_dof_analogue_cosimulation_changes_stability_at_the_predicted_delay(
     last / third quarter 0.968 and 1.03)."""
     require_fmu("airframe_bo105")
     require_fmu("seat_mannequin")
-    ssp = SSP_DIR / "two_dof_analogue.ssp"
-    if not ssp.exists():
-        pytest.skip("build/ssp/two_dof_analogue.ssp not packed (make ssp)")
+    ssp = archive("two_dof_analogue")
     zeta = 0.01
     model = lm.LoopModel(rigid_modal(M_AIRFRAME, 1), single_dof_seat(zeta), stations=(0,),
                          step=1e-3)
@@ -172,11 +169,8 @@ def test_bo105_ideal_rig_cosimulation_agrees_with_the_coupled_prediction():
     co-simulation refutes) brackets the co-simulated change of stability within 10 %: stable
     at 0.9 times, unstable at 1.1 times it, over 1 s (free response r.m.s. last / third
     quarter 0.87 and 3.8; README: 2.0 ms stable, 2.2 ms grows from 9 to 2000 m/s2 in 1 s)."""
-    for unit in ("airframe_bo105", "seat_mannequin", "mast_rig"):
-        require_fmu(unit)
-    ssp = SSP_DIR / "coupled_mast.ssp"
-    if not ssp.exists():
-        pytest.skip("build/ssp/coupled_mast.ssp not packed (make ssp)")
+    require_fmus("airframe_bo105", "seat_mannequin", "mast_rig")
+    ssp = archive("coupled_mast")
     modal = lm.read_modal_data(FMU_DIR / "airframe_bo105.fmu")
     seat = lm.seat_parameters("paper", FMU_DIR / "seat_mannequin.fmu")
     model = lm.LoopModel(modal, seat, step=1e-4)
@@ -195,8 +189,7 @@ def test_bo105_ideal_rig_cosimulation_agrees_with_the_coupled_prediction():
 def test_command_line(tmp_path):
     """As a user runs it: the report and the figure; a bad station and a missing two-port table
     are refused with the reason."""
-    for unit in ("airframe_bo105", "seat_mannequin"):
-        require_fmu(unit)
+    require_fmus("airframe_bo105", "seat_mannequin")
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT / "master"),
                                                         os.environ.get("PYTHONPATH", "")])}
     out = tmp_path / "margins.png"

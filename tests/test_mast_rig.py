@@ -122,15 +122,17 @@ def test_open_loop_natural_frequency_matches_hydraulic_spring(z0):
 def test_tracks_fig6_sines_within_five_percent(payload):
     """The paper's Fig. 6 demands (1 mm at 5, 10, 15, 20 Hz) with the 125 kg seat + occupant as a
     rigid payload, and without, default (model-based) scheme: amplitude ratio 0.95 - 1.05 (the
-    issue's target) and at 28 Hz (4/rev) a tracking error |G - 1| within 5 %. Measured after
-    the adaptive compensation has converged (1 s): ratios 1.0000 - 1.0019, |phase| <= 0.04 deg
-    (README table), so the phase bound of 0.5 deg (0.05 ms at 28 Hz) has a tenfold margin."""
+    issue's target) and at 28 Hz (4/rev) a tracking error |G - 1| within 5 % (the target).
+    Measured after the adaptive compensation has converged (1 s): ratios 1.0000 - 1.0019,
+    |phase| <= 0.04 deg (README table), so the phase bound of 0.5 deg (0.05 ms at 28 Hz) has a
+    tenfold margin; |G - 1| at 28 Hz is 0.19 % and 0.05 %, asserted within 1 % (the two bounds
+    above would already allow 5.1 %)."""
     points = measure_tracking(FMU, [5.0, 10.0, 15.0, 20.0, 28.0], 1e-3, payload)
     for p in points:
         assert 0.95 <= p.ratio <= 1.05, p
         assert abs(p.phase_deg) < 0.5, p
     g28 = points[-1].ratio * np.exp(1j * points[-1].phase)
-    assert abs(g28 - 1) < 0.05
+    assert abs(g28 - 1) < 0.01
 
 
 @pytest.mark.parametrize("payload", [125.0, 0.0])

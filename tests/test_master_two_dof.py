@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from conftest import require_fmu
+from conftest import require_fmus
 from fmu_harness import FMU_DIR
 from hybridsim.cosim import Settings, run_system
 
@@ -21,8 +21,7 @@ F0 = 2452.0
 
 
 def run(topology: str, **settings) -> object:
-    for unit in ("airframe_bo105", "seat_mannequin", "iso2631_meter"):
-        require_fmu(unit)
+    require_fmus("airframe_bo105", "seat_mannequin", "iso2631_meter")
     result = run_system(ROOT / "ssp" / f"{topology}.ssd", Settings(**settings), SEARCH)
     assert result.error is None, result.error
     return result

@@ -3,21 +3,18 @@ C floor (hk_driver --realtime) each take at least their simulated time and repor
 the statistics are consistent (late steps <= steps, maximum >= 99.9th percentile)."""
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 
-from conftest import require_fmu
+from conftest import require_fmus
 from hybridsim.realtime_bench import DRIVER, floor_paced, main, master_paced
+from ssp_archives import ANALOGUE
 
-ROOT = Path(__file__).resolve().parents[1]
-SSP = ROOT / "build" / "ssp" / "two_dof_analogue.ssp"
+SSP = ANALOGUE
 
 
 @pytest.fixture(scope="module", autouse=True)
 def _built():
-    for unit in ("airframe_bo105", "seat_mannequin"):
-        require_fmu(unit)
+    require_fmus("airframe_bo105", "seat_mannequin")
     if not (DRIVER.is_file() and SSP.is_file()):
         pytest.fail(f"{DRIVER} or {SSP} is not built: run 'make kernel ssp'")
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import require_fmu
+from conftest import require_fmus
 from fmu_harness import FMU_DIR
 from hybridsim.cosim import Settings, run_system
 from hybridsim.cosim.results import ResultWriter, write_result
@@ -28,8 +28,7 @@ COUPLED = ROOT / "ssp" / "coupled.ssd"
 
 @pytest.fixture(scope="module", autouse=True)
 def _fmus():
-    for unit in ("airframe_bo105", "seat_mannequin", "iso2631_meter"):
-        require_fmu(unit)
+    require_fmus("airframe_bo105", "seat_mannequin", "iso2631_meter")
 
 
 def cli(*args: str, env: dict | None = None, **kw) -> subprocess.Popen:

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import require_fmu
+from conftest import require_fmus
 from fmu_harness import FMU_DIR
 from hybridsim.errors import ConfigurationError
 from hybridsim.sweep import SweepSettings, plot_stability_map, plot_sweep, sweep, write_sweep
@@ -22,8 +22,7 @@ SETTINGS = SweepSettings(("airframe.pilot.F",), ("airframe.pilot.z", "seat_pilot
 
 @pytest.fixture(scope="module")
 def cases():
-    for unit in ("airframe_bo105", "seat_mannequin", "iso2631_meter"):
-        require_fmu(unit)
+    require_fmus("airframe_bo105", "seat_mannequin", "iso2631_meter")
     _, result = sweep(ROOT / "ssp" / "two_dof_analogue.ssd", SETTINGS, [FMU_DIR])
     return {(c.step, c.delay, c.compensation): c for c in result}
 
